@@ -62,22 +62,30 @@ fn bed_layers_sit_in_their_bands_near_their_densities() {
             report.depth_m
         );
         assert!(
-            rel.abs() < 0.20,
+            rel.abs() < 0.03,
             "{} bulk density {:.0} vs target {:.0}",
             report.name,
             report.bulk_density_kg_m3,
             report.target_bulk_density_kg_m3
         );
-        // The median depth of the layer's particles lies in its nominal band (± two diameters).
+        // The reported interfaces lie within one diameter of the nominal band, and the median
+        // depth of the layer's particles inside it.
+        let d = 2.0 * bed.spec.radius();
+        assert!(
+            (report.depth_m.0 - bands[k].0).abs() < d && (report.depth_m.1 - bands[k].1).abs() < d,
+            "{}: depth {:?} vs band {:?}",
+            report.name,
+            report.depth_m,
+            bands[k]
+        );
         let mut z: Vec<f64> = (0..bed.sim.particles.len())
             .filter(|&i| layer_of(bed.sim.particles.tag[i]) as usize == k)
             .map(|i| -bed.sim.particles.position[i].z)
             .collect();
         z.sort_by(|a, b| a.total_cmp(b));
         let median = z[z.len() / 2];
-        let d = 4.0 * bed.spec.radius();
         assert!(
-            median > bands[k].0 - d && median < bands[k].1 + d,
+            median > bands[k].0 && median < bands[k].1,
             "{}: median depth {median} outside {:?}",
             report.name,
             bands[k]

@@ -161,3 +161,81 @@ fn fill_fcc(
     }
     Ok(placed)
 }
+
+/// Random sequential addition: `count` non-overlapping spheres (radii uniform in
+/// radius × (1 ± spread)) at uniformly random centres in the box `lo..hi`, clear of the
+/// particles already in `sim`. A random arrangement settles into a disordered packing,
+/// where a lattice collapses into a denser, partly ordered one. Keep the solid fraction of
+/// the box well below the RSA jamming limit (≈ 0.38); errors if a particle finds no room.
+#[allow(clippy::too_many_arguments)]
+pub fn fill_random(
+    sim: &mut Simulation,
+    lo: Vec3,
+    hi: Vec3,
+    radius: f64,
+    spread: f64,
+    material: usize,
+    count: usize,
+    rng: &mut impl Rng,
+    mut tag: impl FnMut(&Vec3) -> u32,
+) -> Result<usize> {
+    use std::collections::HashMap;
+    let r_max = radius * (1.0 + spread);
+    let cell = 2.0 * r_max;
+    let key = |p: &Vec3| {
+        (
+            (p.x / cell).floor() as i64,
+            (p.y / cell).floor() as i64,
+            (p.z / cell).floor() as i64,
+        )
+    };
+    let mut grid: HashMap<(i64, i64, i64), Vec<(Vec3, f64)>> = HashMap::new();
+    for (p, &r) in sim.particles.position.iter().zip(&sim.particles.radius) {
+        if (0..3).all(|c| p[c] > lo[c] - 2.0 * r_max && p[c] < hi[c] + 2.0 * r_max) {
+            grid.entry(key(p)).or_default().push((*p, r));
+        }
+    }
+    const TRIES: usize = 10_000;
+    for placed in 0..count {
+        let r = if spread > 0.0 {
+            radius * rng.random_range(1.0 - spread..=1.0 + spread)
+        } else {
+            radius
+        };
+        let mut found = None;
+        for _ in 0..TRIES {
+            let p = Vec3::new(
+                rng.random_range(lo.x..=hi.x),
+                rng.random_range(lo.y..=hi.y),
+                rng.random_range(lo.z..=hi.z),
+            );
+            let (kx, ky, kz) = key(&p);
+            let clear = (-1..=1).all(|dx| {
+                (-1..=1).all(|dy| {
+                    (-1..=1).all(|dz| {
+                        grid.get(&(kx + dx, ky + dy, kz + dz)).is_none_or(|v| {
+                            v.iter()
+                                .all(|(q, rq)| (p - q).norm_squared() > (r + rq).powi(2) * 1.0001)
+                        })
+                    })
+                })
+            });
+            if clear {
+                found = Some(p);
+                break;
+            }
+        }
+        let Some(p) = found else {
+            return Err(crate::error::Error::Input {
+                file: "particle placement".into(),
+                message: format!(
+                    "no room for particle {} of {count} after {TRIES} random tries; give the particles a taller region",
+                    placed + 1
+                ),
+            });
+        };
+        sim.add_particle(p, r, material, tag(&p))?;
+        grid.entry(key(&p)).or_default().push((p, r));
+    }
+    Ok(count)
+}

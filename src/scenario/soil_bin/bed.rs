@@ -1,15 +1,17 @@
-//! Bed preparation (SPEC §7.1): the three layers generated bottom-up at their target bulk
-//! densities, settled under gravity, trimmed flat at the surface (z = 0), marker columns
+//! Bed preparation (SPEC §7.1): the three layers generated bottom-up with the particle
+//! count of their target bulk densities, rained down and settled under gravity, compacted
+//! by a piston to the target density, trimmed flat at the surface (z = 0), marker columns
 //! tagged in the plough layer, checkpointed and reused by every tool pass of that preset
 //! and seed.
 
 use super::spec::BinSpec;
 use crate::dem::checkpoint;
+use crate::dem::material::MaterialSet;
 use crate::dem::mesh::Vec3;
 use crate::dem::simulation::{SimConfig, Simulation, time_step_from_fraction};
 use crate::dem::surface::PlaneWall;
 use crate::error::{Error, Result};
-use crate::scenario::packing::{LatticeFill, fill_lattice, mean_sphere_volume};
+use crate::scenario::packing::{fill_random, mean_sphere_volume};
 use crate::soil::SoilModel;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -18,10 +20,11 @@ use std::path::{Path, PathBuf};
 /// Tag bit marking a marker particle; the low byte holds the layer index.
 pub const MARKER_BIT: u32 = 1 << 8;
 
-/// Soil–soil static friction used while the bed settles (at least).
-pub const PREP_STATIC_FRICTION: f64 = 1.0;
-/// Soil–soil rolling friction used while the bed settles (at least).
-pub const PREP_ROLLING_FRICTION: f64 = 0.5;
+/// Soil friction (soil–soil and soil–steel) while the piston compacts a layer.
+pub const COMPACTION_FRICTION: f64 = 0.2;
+/// The piston stops at this pressure even if the layer is still looser than its target
+/// (the layer is then jammed; the report shows the density it reached), Pa.
+pub const MAX_COMPACTION_PRESSURE_PA: f64 = 50e3;
 
 /// Layer index of a particle tag.
 #[inline]
@@ -42,6 +45,8 @@ pub struct LayerReport {
     pub target_bulk_density_kg_m3: f64,
     /// Achieved bulk density (particle mass / band volume), kg/m³.
     pub bulk_density_kg_m3: f64,
+    /// Piston travel that compacted the layer after it rained down and settled, mm.
+    pub compaction_mm: f64,
 }
 
 /// A prepared bed: the settled simulation plus what it is.
@@ -110,7 +115,13 @@ pub fn prepared_bed(
     Ok(bed)
 }
 
-/// Generates, settles and trims a bed.
+/// Generates, settles, compacts and trims a bed.
+///
+/// Bottom-up, each layer gets the particle count of its target bulk density over its band
+/// volume, placed at random in a loose cloud above the bed; it rains down and settles with
+/// its own (Table 1) material, which leaves it looser than the target; a steel piston then
+/// presses it until its bulk density reaches the target, and is removed. Compacting the
+/// upper layers also loads the lower ones, which is what a real soil profile sees.
 pub fn prepare_bed(spec: &BinSpec, seed: u64, mut progress: impl FnMut(f64, f64)) -> Result<Bed> {
     let mut model = SoilModel::load(&spec.soil_model_path)?;
     let bands = spec.layer_bands();
@@ -128,30 +139,25 @@ pub fn prepare_bed(spec: &BinSpec, seed: u64, mut progress: impl FnMut(f64, f64)
         l.particle_radius_mm = spec.preset.particle_radius_mm;
     }
     let set = model.material_set()?;
-    // Settling uses high soil-soil friction so the lattice, generated at each layer's target
-    // bulk density, locks near that density instead of compacting under its own weight;
-    // the Table 1 values are restored before anything is measured.
-    let mut prep_model = model.clone();
-    for l in &mut prep_model.layers {
-        l.soil_soil.static_friction = l.soil_soil.static_friction.max(PREP_STATIC_FRICTION);
-        l.soil_soil.rolling_friction = l.soil_soil.rolling_friction.max(PREP_ROLLING_FRICTION);
-    }
-    let prep_set = prep_model.material_set()?;
     let r = spec.radius();
     let spread = model.radius_spread_percent / 100.0;
     let (rmin, rmax) = (r * (1.0 - spread), r * (1.0 + spread));
     let smallest: Vec<(usize, f64)> = (0..model.layers.len()).map(|k| (k, rmin)).collect();
     let dt = time_step_from_fraction(&set, &smallest, spec.preset.time_step_fraction)?;
     let (l, w, depth) = (spec.length(), spec.width(), spec.depth());
+    let gen_phi = spec.preset.generation_solid_fraction;
+    // Room above the bin for the loosest cloud: the whole bed at the generation fraction.
+    let cloud_room = depth * 0.6 / gen_phi;
     let lo = Vec3::new(-0.5, -0.5 * w - 0.5, -depth - 0.05);
-    let hi = Vec3::new(l + 0.5, 0.5 * w + 0.5, 3.0 * depth + 0.5);
+    let hi = Vec3::new(l + 0.5, 0.5 * w + 0.5, cloud_room + 0.5);
     let mut cfg = SimConfig::new(dt, 0.25 * rmin, lo, hi);
-    // Settling and tool impacts reach a few m/s; 10 % still catches a blow-up at once.
+    // Raining particles and tool impacts reach a few m/s; 10 % still catches a blow-up at once.
     cfg.max_overlap_fraction = 0.10;
-    let mut sim = Simulation::new(cfg, prep_set)?;
+    let mut sim = Simulation::new(cfg, set.clone())?;
     let steel = model.steel_index();
+    let floor_z = -depth;
     sim.add_wall(PlaneWall::new(
-        Vec3::new(0.0, 0.0, -depth),
+        Vec3::new(0.0, 0.0, floor_z),
         Vec3::z(),
         steel,
     ));
@@ -168,70 +174,60 @@ pub fn prepare_bed(spec: &BinSpec, seed: u64, mut progress: impl FnMut(f64, f64)
         steel,
     ));
 
-    // Bottom-up: each layer's particle count is its target bulk density times its band
-    // volume, divided by the mean particle mass.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mean_volume = mean_sphere_volume(r, spread);
-    let mut z0 = -depth + 1.02 * rmax;
+    let (x0, x1) = (1.02 * rmax, l - 1.02 * rmax);
+    let (y0, y1) = (-0.5 * w + 1.02 * rmax, 0.5 * w - 1.02 * rmax);
+    let mut compaction = vec![0.0; bands.len()];
     for (k, &(top, bottom)) in bands.iter().enumerate().rev() {
         let layer = &model.layers[k];
-        let volume = l * w * (bottom - top);
         let phi = layer.bulk_density_kg_m3 / layer.particle_density_kg_m3;
-        let count = (spec.preset.overfill_factor * phi * volume / mean_volume).round() as usize;
-        let fill = LatticeFill {
-            lo: Vec3::new(1.02 * rmax, -0.5 * w + 1.02 * rmax, z0),
-            hi: Vec3::new(l - 1.02 * rmax, 0.5 * w - 1.02 * rmax, hi.z - 2.0 * rmax),
-            radius: r,
-            spread,
-            material: k,
-            pitch_factor: 1.03,
-            fcc_packing_fraction: Some((phi * spec.preset.overfill_factor).min(0.70)),
-            max_count: count,
-        };
-        let first = sim.particles.len();
-        let placed = fill_lattice(&mut sim, &fill, &mut rng, |_, _| true, |_| k as u32)?;
-        if placed < count {
+        let count = (phi * l * w * (bottom - top) / mean_volume).round() as usize;
+        let z0 = highest_top(&sim).unwrap_or(floor_z) + 1.02 * rmax;
+        let height = count as f64 * mean_volume / (gen_phi * (x1 - x0) * (y1 - y0));
+        if z0 + height > hi.z - rmax {
             return Err(Error::Input {
                 file: "soil bin".into(),
-                message: format!("only {placed} of {count} particles fit the bin"),
+                message: format!(
+                    "the generation cloud of layer {} ({:.0} mm tall) does not fit above the bed; raise generation_solid_fraction",
+                    layer.name,
+                    height * 1e3
+                ),
             });
         }
-        let top_z = sim.particles.position[first..]
-            .iter()
-            .map(|p| p.z)
-            .fold(f64::NEG_INFINITY, f64::max);
-        // Clear of the layer below even with the next layer's jitter.
-        z0 = top_z + 2.3 * rmax;
+        fill_random(
+            &mut sim,
+            Vec3::new(x0, y0, z0),
+            Vec3::new(x1, y1, z0 + height),
+            r,
+            spread,
+            k,
+            count,
+            &mut rng,
+            |_| k as u32,
+        )?;
+        settle(&mut sim, spec.preset.settle_max_s, 0.1, &mut progress)?;
+        let target = layer.bulk_density_kg_m3;
+        compaction[k] = compact_layer(
+            &mut sim,
+            k,
+            target,
+            l * w,
+            floor_z,
+            spec.preset.compaction_speed_mm_s * 1e-3,
+            steel,
+            (&lubricated_set(&model, k)?, &set),
+            &mut progress,
+        )?;
+        settle(&mut sim, spec.preset.settle_max_s, 0.05, &mut progress)?;
     }
 
-    let n = sim.particles.len() as f64;
-    let settle =
-        |sim: &mut Simulation, max_t: f64, progress: &mut dyn FnMut(f64, f64)| -> Result<()> {
-            let mass = sim.particles.mass.iter().sum::<f64>() / n;
-            let ke_rest = 0.5 * mass * 0.005f64.powi(2) * n;
-            let chunk = (0.01 / dt).ceil() as u64;
-            let t_end = sim.time + max_t;
-            let t_min = sim.time + 0.1f64.min(max_t);
-            while sim.time < t_end {
-                sim.run(chunk)?;
-                let ke = sim.particles.kinetic_energy();
-                progress(sim.time, ke / n);
-                if sim.time > t_min && ke < ke_rest {
-                    break;
-                }
-            }
-            Ok(())
-        };
-    settle(&mut sim, spec.preset.settle_max_s, &mut progress)?;
-
-    // Surface: the median of the column tops; trim what stands above it, or lift the
-    // bed's reference if it settled below the bin's depth.
-    let surface = median_column_top(&sim, 2.0 * r * 2.0);
-    let keep: Vec<bool> = sim
-        .particles
-        .position
-        .iter()
-        .map(|p| p.z <= surface.min(0.0) - 0.5 * r)
+    // Surface: the median of the column tops (the last piston left it flat); particles
+    // lying wholly above it (strays) go, and the bed is shifted so that the surface is z = 0.
+    let surface = median_column_top(&sim, 4.0 * r);
+    let p = &sim.particles;
+    let keep: Vec<bool> = (0..p.len())
+        .map(|i| p.position[i].z - p.radius[i] <= surface)
         .collect();
     sim.retain_particles(&keep)?;
     let surface = median_column_top(&sim, 4.0 * r);
@@ -242,11 +238,9 @@ pub fn prepare_bed(spec: &BinSpec, seed: u64, mut progress: impl FnMut(f64, f64)
     for wall in &mut sim.walls {
         wall.point += shift;
     }
-    // The floor was at −depth before the shift.
-    let bed_depth = depth + surface;
-    sim.materials = set;
+    let bed_depth = surface - floor_z;
     sim.invalidate_forces();
-    settle(&mut sim, 0.1, &mut progress)?;
+    settle(&mut sim, 0.05, 0.05, &mut progress)?;
 
     // Marker columns in the plough layer, on a grid.
     let spacing = spec.preset.marker_spacing_mm * 1e-3;
@@ -261,7 +255,10 @@ pub fn prepare_bed(spec: &BinSpec, seed: u64, mut progress: impl FnMut(f64, f64)
         }
     }
 
-    let layers = layer_report(&sim, &model, l * w, bed_depth);
+    let mut layers = layer_report(&sim, &model, l * w, 4.0 * r, -bed_depth);
+    for (report, c) in layers.iter_mut().zip(compaction) {
+        report.compaction_mm = c * 1e3;
+    }
     let settle_time_s = sim.time;
     sim.time = 0.0;
     sim.step_count = 0;
@@ -276,65 +273,199 @@ pub fn prepare_bed(spec: &BinSpec, seed: u64, mut progress: impl FnMut(f64, f64)
     })
 }
 
+/// Layer `k`'s contacts lubricated for its compaction (friction [`COMPACTION_FRICTION`], no
+/// rolling friction, cohesion kept): this stands in for the vibration that lets real soil
+/// consolidate. With Table 1 friction the rained-down pack jams near a solid fraction of
+/// 0.50, below the pan's 0.54, and more pressure only builds overlaps. The layers below
+/// keep their own contacts, so they resist being compacted a second time.
+fn lubricated_set(model: &SoilModel, k: usize) -> Result<MaterialSet> {
+    let mut m = model.clone();
+    let l = &mut m.layers[k];
+    for c in [&mut l.soil_soil, &mut l.soil_steel] {
+        c.static_friction = c.static_friction.min(COMPACTION_FRICTION);
+        c.rolling_friction = 0.0;
+    }
+    m.material_set()
+}
+
+/// Runs until the kinetic energy per particle is that of 5 mm/s (after at least `min_t`)
+/// or for `max_t`.
+fn settle(
+    sim: &mut Simulation,
+    max_t: f64,
+    min_t: f64,
+    progress: &mut dyn FnMut(f64, f64),
+) -> Result<()> {
+    let n = sim.particles.len().max(1) as f64;
+    let mass = sim.particles.mass.iter().sum::<f64>() / n;
+    let ke_rest = 0.5 * mass * 0.005f64.powi(2) * n;
+    let chunk = (0.01 / sim.config.time_step).ceil() as u64;
+    let t_end = sim.time + max_t;
+    let t_min = sim.time + min_t.min(max_t);
+    while sim.time < t_end {
+        sim.run(chunk)?;
+        let ke = sim.particles.kinetic_energy();
+        progress(sim.time, ke / n);
+        if sim.time > t_min && ke < ke_rest {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Presses layer `k` (the top one) with a steel piston moving down at `speed` until its
+/// bulk density reaches `target`, holds briefly, and removes the piston. Returns the piston
+/// travel after it first touched the layer, m (0 if the layer already was as dense).
+#[allow(clippy::too_many_arguments)]
+fn compact_layer(
+    sim: &mut Simulation,
+    k: usize,
+    target: f64,
+    area: f64,
+    floor_z: f64,
+    speed: f64,
+    steel: usize,
+    (lubricated, materials): (&MaterialSet, &MaterialSet),
+    progress: &mut dyn FnMut(f64, f64),
+) -> Result<f64> {
+    let layer_mass: f64 = (0..sim.particles.len())
+        .filter(|&i| layer_of(sim.particles.tag[i]) as usize == k)
+        .map(|i| sim.particles.mass[i])
+        .sum();
+    let Some(top) = highest_top(sim) else {
+        return Ok(0.0);
+    };
+    let cell = 4.0 * sim.particles.radius.iter().copied().fold(0.0, f64::max);
+    // The layer's own top, capped by the piston; the layer below keeps its top.
+    let bottom = layer_top(sim, k + 1, cell).unwrap_or(floor_z);
+    let density = |sim: &Simulation, ceiling: f64| {
+        let top = layer_top(sim, k, cell).unwrap_or(ceiling).min(ceiling);
+        layer_mass / (area * (top - bottom).max(1e-12))
+    };
+    if density(sim, top) >= target {
+        return Ok(0.0);
+    }
+    let dt = sim.config.time_step;
+    sim.materials = lubricated.clone();
+    let piston = sim.add_wall(PlaneWall::new(Vec3::new(0.0, 0.0, top), -Vec3::z(), steel));
+    let check = (0.001 / dt).ceil().max(1.0) as u64;
+    let t_limit = sim.time + 2.0 * (top - floor_z) / speed;
+    let mut touched: Option<f64> = None;
+    loop {
+        for _ in 0..check {
+            sim.walls[piston].point.z -= speed * dt;
+            sim.step()?;
+        }
+        let z = sim.walls[piston].point.z;
+        if touched.is_none() && sim.walls[piston].force.z.abs() > 0.0 {
+            touched = Some(z);
+        }
+        progress(
+            sim.time,
+            sim.particles.kinetic_energy() / sim.particles.len() as f64,
+        );
+        if density(sim, z) >= target
+            || sim.walls[piston].force.z.abs() > MAX_COMPACTION_PRESSURE_PA * area
+        {
+            break;
+        }
+        if sim.time > t_limit {
+            return Err(Error::Simulation {
+                step: sim.step_count,
+                time_s: sim.time,
+                message: format!(
+                    "the piston did not bring layer {k} to {target:.0} kg/m³ (reached {:.0}); the layer may be leaking past it",
+                    density(sim, z)
+                ),
+            });
+        }
+    }
+    // Hold, so the layer relaxes against the piston, then again with the real contacts
+    // before it lets go.
+    sim.run((0.02 / dt).ceil() as u64)?;
+    sim.materials = materials.clone();
+    sim.invalidate_forces();
+    sim.run((0.02 / dt).ceil() as u64)?;
+    let z = sim.walls[piston].point.z;
+    sim.walls.remove(piston);
+    sim.invalidate_forces();
+    Ok(touched.map_or(0.0, |t| t - z))
+}
+
+/// Top of the highest particle, m.
+fn highest_top(sim: &Simulation) -> Option<f64> {
+    sim.particles
+        .position
+        .iter()
+        .zip(&sim.particles.radius)
+        .map(|(p, r)| p.z + r)
+        .max_by(|a, b| a.total_cmp(b))
+}
+
+/// Top of layer `k`: the median over (cell × cell) columns of its highest particle top
+/// (`None` if the layer has no particles). The same definition serves while the layer is
+/// the bed's surface and after others cover it, so a density measured under the piston
+/// is the density reported later, unless the layers above compress it.
+fn layer_top(sim: &Simulation, k: usize, cell: f64) -> Option<f64> {
+    column_tops(sim, cell, |tag| layer_of(tag) as usize == k)
+}
+
 /// Median over (cell × cell) columns of the highest particle top, m.
 fn median_column_top(sim: &Simulation, cell: f64) -> f64 {
+    column_tops(sim, cell, |_| true).unwrap_or(0.0)
+}
+
+fn column_tops(sim: &Simulation, cell: f64, select: impl Fn(u32) -> bool) -> Option<f64> {
     use std::collections::HashMap;
+    let p = &sim.particles;
     let mut tops: HashMap<(i64, i64), f64> = HashMap::new();
-    for (p, r) in sim.particles.position.iter().zip(&sim.particles.radius) {
-        let key = ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    for i in 0..p.len() {
+        if !select(p.tag[i]) {
+            continue;
+        }
+        let x = p.position[i];
+        let key = ((x.x / cell).floor() as i64, (x.y / cell).floor() as i64);
         let t = tops.entry(key).or_insert(f64::NEG_INFINITY);
-        *t = t.max(p.z + r);
+        *t = t.max(x.z + p.radius[i]);
     }
     let mut v: Vec<f64> = tops.into_values().collect();
     v.sort_by(|a, b| a.total_cmp(b));
-    if v.is_empty() { 0.0 } else { v[v.len() / 2] }
+    v.get(v.len() / 2).copied()
 }
 
-/// Interfaces between layers from the particles themselves, then density per band.
+/// Density per layer between its top and the top of the layer below (or the floor).
 fn layer_report(
     sim: &Simulation,
     model: &SoilModel,
     area: f64,
-    bed_depth: f64,
+    cell: f64,
+    floor_z: f64,
 ) -> Vec<LayerReport> {
     let nl = model.layers.len();
-    let mut zs: Vec<Vec<f64>> = vec![Vec::new(); nl];
     let mut mass = vec![0.0; nl];
+    let mut count = vec![0; nl];
     for i in 0..sim.particles.len() {
         let k = layer_of(sim.particles.tag[i]) as usize;
         if k < nl {
-            zs[k].push(sim.particles.position[i].z);
             mass[k] += sim.particles.mass[i];
+            count[k] += 1;
         }
     }
-    for z in &mut zs {
-        z.sort_by(|a, b| a.total_cmp(b));
-    }
-    let quantile = |z: &Vec<f64>, q: f64| {
-        if z.is_empty() {
-            0.0
-        } else {
-            z[((z.len() - 1) as f64 * q) as usize]
-        }
-    };
-    // Interface k|k+1: midway between the top 2 % of layer k+1 and the bottom 2 % of layer k.
-    let mut bounds = vec![0.0];
-    for k in 0..nl - 1 {
-        let lower_top = quantile(&zs[k + 1], 0.98);
-        let upper_bottom = quantile(&zs[k], 0.02);
-        bounds.push(0.5 * (lower_top + upper_bottom));
-    }
-    bounds.push(-bed_depth);
+    let tops: Vec<f64> = (0..nl)
+        .map(|k| layer_top(sim, k, cell).unwrap_or(floor_z))
+        .chain([floor_z])
+        .collect();
     (0..nl)
         .map(|k| {
-            let (top, bottom) = (bounds[k], bounds[k + 1]);
+            let (top, bottom) = (tops[k], tops[k + 1]);
             let vol = area * (top - bottom).max(1e-12);
             LayerReport {
                 name: model.layers[k].name.clone(),
-                particles: zs[k].len(),
+                particles: count[k],
                 depth_m: (-top, -bottom),
                 target_bulk_density_kg_m3: model.layers[k].bulk_density_kg_m3,
                 bulk_density_kg_m3: mass[k] / vol,
+                compaction_mm: 0.0,
             }
         })
         .collect()

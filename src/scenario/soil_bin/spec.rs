@@ -24,10 +24,11 @@ pub struct BinPreset {
     pub layer_bottoms_mm: Vec<f64>,
     /// Nominal particle radius, mm (overrides the soil model's).
     pub particle_radius_mm: f64,
-    /// Particles generated per layer, as a multiple of the target bulk density's count:
-    /// the lattice settles denser than Table 1's bulk densities, so without it the bed would
-    /// end below the bin's depth. The excess is trimmed off the top.
-    pub overfill_factor: f64,
+    /// Solid fraction of the random cloud each layer is generated in above the bed (its
+    /// particles rain down from it); low enough for random placement (≤ 0.35).
+    pub generation_solid_fraction: f64,
+    /// Speed of the piston that compacts each settled layer to its target bulk density, mm/s.
+    pub compaction_speed_mm_s: f64,
     /// Time step as a fraction of the Rayleigh step.
     pub time_step_fraction: f64,
     /// Force-record interval, s.
@@ -113,6 +114,7 @@ impl BinSpec {
             ("vtk_interval_s", p.vtk_interval_s),
             ("max_duration_s", p.max_duration_s),
             ("settle_max_s", p.settle_max_s),
+            ("compaction_speed_mm_s", p.compaction_speed_mm_s),
             ("marker_spacing_mm", p.marker_spacing_mm),
             ("checkpoint_interval_s", p.checkpoint_interval_s),
         ] {
@@ -124,11 +126,14 @@ impl BinSpec {
                 ));
             }
         }
-        if !(1.0..=2.0).contains(&p.overfill_factor) {
+        if !(p.generation_solid_fraction > 0.0 && p.generation_solid_fraction <= 0.35) {
             return Err(Error::field(
                 file,
-                f("overfill_factor"),
-                format!("must lie in [1, 2], got {}", p.overfill_factor),
+                f("generation_solid_fraction"),
+                format!(
+                    "must lie in (0, 0.35] (random placement jams near 0.38), got {}",
+                    p.generation_solid_fraction
+                ),
             ));
         }
         if p.layer_bottoms_mm.is_empty()
