@@ -78,7 +78,7 @@ pub fn line_chart(
     let err = draw_err(path);
     let root = open(path)?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FAMILY, TITLE_PT))
+        .caption(title, (FAMILY, title_pt(title)))
         .margin(20)
         .x_label_area_size(60)
         .y_label_area_size(90)
@@ -151,7 +151,7 @@ pub fn grouped_bars(
     let err = draw_err(path);
     let root = open(path)?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FAMILY, TITLE_PT))
+        .caption(title, (FAMILY, title_pt(title)))
         .margin(20)
         .x_label_area_size(60)
         .y_label_area_size(90)
@@ -233,7 +233,7 @@ pub fn scatter_xy(
     let err = draw_err(path);
     let root = open(path)?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FAMILY, TITLE_PT))
+        .caption(title, (FAMILY, title_pt(title)))
         .margin(20)
         .x_label_area_size(60)
         .y_label_area_size(90)
@@ -315,7 +315,7 @@ pub fn heatmap(
     let root = open(path)?;
     let (main, scale) = root.split_horizontally(SIZE.0 - 150);
     let mut chart = ChartBuilder::on(&main)
-        .caption(title, (FAMILY, TITLE_PT))
+        .caption(title, (FAMILY, title_pt(title)))
         .margin(20)
         .x_label_area_size(60)
         .y_label_area_size(90)
@@ -479,6 +479,13 @@ fn emptiest_corner(
         Some(3) => SeriesLabelPosition::LowerLeft,
         _ => SeriesLabelPosition::UpperRight,
     }
+}
+
+/// Title size: [`TITLE_PT`], smaller for a title that would not fit the width (a glyph is
+/// about half its point size wide).
+fn title_pt(title: &str) -> u32 {
+    let fit = 0.9 * SIZE.0 as f64 / (0.5 * title.chars().count().max(1) as f64);
+    (fit as u32).clamp(14, TITLE_PT)
 }
 
 fn open(path: &Path) -> Result<DrawingArea<BitMapBackend<'_>, Shift>> {

@@ -110,19 +110,40 @@ pub fn prepared_bed(
             Err(e) => eprintln!("warning: {e}; preparing the bed again"),
         }
     }
-    let bed = prepare_bed(spec, seed, progress)?;
+    let partial = path.with_extension("bed.partial");
+    let bed = prepare_bed(spec, seed, Some(&partial), progress)?;
     bed.save(&path)?;
+    if partial.exists() {
+        // The finished bed is saved: the per-layer checkpoint has served.
+        let _ = std::fs::remove_file(&partial);
+    }
     Ok(bed)
 }
 
-/// Generates, settles, compacts and trims a bed.
+/// The state of a bed preparation after its last finished layer.
+#[derive(Serialize, Deserialize)]
+struct PartialBed {
+    preset: super::spec::BinPreset,
+    seed: u64,
+    layers_done: usize,
+    compaction_m: Vec<f64>,
+    sim: Simulation,
+}
+
+/// Generates, settles, compacts and trims a bed; with `checkpoint`, the state is saved
+/// there after each finished layer and a preparation cut off midway resumes from it.
 ///
 /// Bottom-up, each layer gets the particle count of its target bulk density over its band
 /// volume, placed at random in a loose cloud above the bed; it rains down and settles with
 /// its own (Table 1) material, which leaves it looser than the target; a steel piston then
 /// presses it until its bulk density reaches the target, and is removed. Compacting the
 /// upper layers also loads the lower ones, which is what a real soil profile sees.
-pub fn prepare_bed(spec: &BinSpec, seed: u64, mut progress: impl FnMut(f64, f64)) -> Result<Bed> {
+pub fn prepare_bed(
+    spec: &BinSpec,
+    seed: u64,
+    checkpoint: Option<&Path>,
+    mut progress: impl FnMut(f64, f64),
+) -> Result<Bed> {
     let mut model = SoilModel::load(&spec.soil_model_path)?;
     let bands = spec.layer_bands();
     if bands.len() != model.layers.len() {
@@ -174,12 +195,35 @@ pub fn prepare_bed(spec: &BinSpec, seed: u64, mut progress: impl FnMut(f64, f64)
         steel,
     ));
 
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mean_volume = mean_sphere_volume(r, spread);
     let (x0, x1) = (1.02 * rmax, l - 1.02 * rmax);
     let (y0, y1) = (-0.5 * w + 1.02 * rmax, 0.5 * w - 1.02 * rmax);
     let mut compaction = vec![0.0; bands.len()];
-    for (k, &(top, bottom)) in bands.iter().enumerate().rev() {
+    let mut layers_done = 0;
+    if let Some(path) = checkpoint.filter(|p| p.exists()) {
+        match checkpoint::load_state::<PartialBed>(path) {
+            Ok(p) if p.preset == spec.preset && p.seed == seed => {
+                eprintln!(
+                    "note: resuming the bed from {} ({} of {} layers done)",
+                    path.display(),
+                    p.layers_done,
+                    bands.len()
+                );
+                sim = p.sim;
+                layers_done = p.layers_done;
+                compaction = p.compaction_m;
+            }
+            Ok(_) => eprintln!(
+                "note: {} is for other settings; starting afresh",
+                path.display()
+            ),
+            Err(e) => eprintln!("warning: {e}; starting the bed afresh"),
+        }
+    }
+    for (k, &(top, bottom)) in bands.iter().enumerate().rev().skip(layers_done) {
+        // One random stream per layer, so a resumed preparation places the same particles.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(k as u64);
         let layer = &model.layers[k];
         let phi = layer.bulk_density_kg_m3 / layer.particle_density_kg_m3;
         let count = (phi * l * w * (bottom - top) / mean_volume).round() as usize;
@@ -220,6 +264,18 @@ pub fn prepare_bed(spec: &BinSpec, seed: u64, mut progress: impl FnMut(f64, f64)
             &mut progress,
         )?;
         settle(&mut sim, spec.preset.settle_max_s, 0.05, &mut progress)?;
+        layers_done += 1;
+        if let Some(path) = checkpoint {
+            let partial = PartialBed {
+                preset: spec.preset.clone(),
+                seed,
+                layers_done,
+                compaction_m: compaction.clone(),
+                sim,
+            };
+            checkpoint::save_state(&partial, path)?;
+            sim = partial.sim;
+        }
     }
 
     // Surface: the median of the column tops (the last piston left it flat); particles
@@ -469,4 +525,27 @@ fn layer_report(
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_preparation_resumed_from_its_checkpoint_gives_the_same_bed() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let spec = BinSpec::load(&root.join("calibration/soil_bin.json"), "tiny").unwrap();
+        let dir = std::env::temp_dir().join(format!("subsoil-bed-resume-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let partial = dir.join("tiny-3.bed.partial");
+        let fresh = prepare_bed(&spec, 3, Some(&partial), |_, _| {}).unwrap();
+        let saved: PartialBed = checkpoint::load_state(&partial).unwrap();
+        assert_eq!(saved.layers_done, 3);
+        // Every layer is in the checkpoint: the resumed run only trims, tags and reports.
+        let resumed = prepare_bed(&spec, 3, Some(&partial), |_, _| {}).unwrap();
+        assert_eq!(resumed.sim.particles.position, fresh.sim.particles.position);
+        assert_eq!(resumed.sim.particles.tag, fresh.sim.particles.tag);
+        assert_eq!(resumed.bed_depth_m, fresh.bed_depth_m);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
