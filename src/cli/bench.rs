@@ -34,9 +34,22 @@ pub struct BenchArgs {
     /// Where settled beds are cached.
     #[arg(long, default_value = "results/beds")]
     beds: PathBuf,
+    /// Use the peer's own settled bed instead of ours: its plain particle list
+    /// (`bed_<size>.dump` in the peer deck's work folder, e.g. /tmp/liggghts-bench/bed_80k.dump).
+    /// May be repeated; replaces --particles.
+    #[arg(long)]
+    peer_bed: Vec<PathBuf>,
     /// Seed of the bed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+}
+
+/// Where a bench bed comes from.
+enum Bed {
+    /// Ours, prepared (or cached) for this many particles.
+    Ours(usize),
+    /// The peer's, read from its dump.
+    Peer(PathBuf),
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
@@ -44,15 +57,32 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     let mut hm = model.clone();
     hm.layers[0].soil_soil.surface_energy_j_m2 = 0.0;
     let mut results = Vec::new();
-    for &n in &a.particles {
-        let pb = super::progress_bar(100, "% of 1 s settle");
-        pb.set_message(format!("preparing the {n}-particle bed"));
-        let bed = bench_bed::settled_bed(&model, n, a.seed, &a.beds, |t, ke| {
-            pb.set_position((t * 100.0) as u64);
-            pb.set_message(format!("KE/particle {ke:.2e} J"));
-        })
-        .with_context(|| format!("preparing the {n}-particle bench bed"))?;
-        pb.finish_and_clear();
+    let beds: Vec<Bed> = if a.peer_bed.is_empty() {
+        a.particles.iter().map(|&n| Bed::Ours(n)).collect()
+    } else {
+        a.peer_bed.iter().cloned().map(Bed::Peer).collect()
+    };
+    for source in beds {
+        let bed = match &source {
+            Bed::Ours(n) => {
+                let pb = super::progress_bar(100, "% of 1 s settle");
+                pb.set_message(format!("preparing the {n}-particle bed"));
+                let bed = bench_bed::settled_bed(&model, *n, a.seed, &a.beds, |t, ke| {
+                    pb.set_position((t * 100.0) as u64);
+                    pb.set_message(format!("KE/particle {ke:.2e} J"));
+                })
+                .with_context(|| format!("preparing the {n}-particle bench bed"))?;
+                pb.finish_and_clear();
+                bed
+            }
+            Bed::Peer(path) => bench_bed::bed_from_dump(&model, path)
+                .with_context(|| format!("reading the peer bed {}", path.display()))?,
+        };
+        let n = bed.particles.len();
+        let label = match &source {
+            Bed::Ours(_) => "subsoil".to_string(),
+            Bed::Peer(path) => path.display().to_string(),
+        };
         let steps = a.steps.unwrap_or(if n <= 20_000 { 3000 } else { 1500 });
         for case in &a.cases {
             for m in &a.models {
@@ -77,17 +107,20 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                         t,
                         bench_bed::model_name(cohesion),
                         case,
+                        &label,
                     )?;
                     if !a.json {
                         println!(
-                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s",
+                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s  {:.2} pairs, {:.2} contacts per particle",
                             r.particles,
                             r.threads,
                             r.case,
                             r.model,
                             r.steps,
                             r.wall_s,
-                            r.particle_steps_per_s / 1e6
+                            r.particle_steps_per_s / 1e6,
+                            r.pairs_per_particle,
+                            r.contacts_per_particle
                         );
                     }
                     results.push(r);

@@ -3,6 +3,7 @@
 
 pub mod checkpoint;
 pub mod contact;
+mod kernel;
 pub mod material;
 pub mod mesh;
 pub mod neighbor;

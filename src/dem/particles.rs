@@ -115,6 +115,23 @@ impl Particles {
         filter(&mut self.id, keep);
     }
 
+    /// Reorders the particles: the new particle `k` is the old `order[k]` (a permutation).
+    pub fn permute(&mut self, order: &[usize]) {
+        fn apply<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+            *v = order.iter().map(|&k| v[k]).collect();
+        }
+        apply(&mut self.position, order);
+        apply(&mut self.velocity, order);
+        apply(&mut self.omega, order);
+        apply(&mut self.force, order);
+        apply(&mut self.torque, order);
+        apply(&mut self.radius, order);
+        apply(&mut self.mass, order);
+        apply(&mut self.material, order);
+        apply(&mut self.tag, order);
+        apply(&mut self.id, order);
+    }
+
     /// Total translational + rotational kinetic energy, J.
     pub fn kinetic_energy(&self) -> f64 {
         (0..self.len())

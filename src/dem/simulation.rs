@@ -6,10 +6,9 @@
 //! parallel loops need no atomics and results do not depend on the thread count.
 
 use crate::dem::contact::{
-    self, ContactGeometry, PairFactors,
-    rolling::{inverse_spin, rolling_torque, rolling_torque_with_inverse_spin},
+    self, ContactGeometry, LawConstants, PairFactors, rolling::rolling_torque,
 };
-use crate::dem::material::PairConstants;
+use crate::dem::kernel::{Hot, PairKernel, PairToJ};
 use crate::dem::material::{MaterialSet, rayleigh_time_step};
 use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
@@ -115,28 +114,16 @@ struct PairOut {
     torque_j: Vec3,
 }
 
-/// What the pair kernel leaves for the second particle of a pair (the first one sums its
-/// row in registers).
-#[derive(Debug, Clone, Copy, Default)]
-struct PairToJ {
-    /// Force on the first particle (the second receives minus this), N.
-    force: Vec3,
-    /// Torque on the second particle, N·m.
-    torque_j: Vec3,
-}
-
 /// Buffers reused from step to step (not part of the state: rebuilt on demand).
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     to_j: Vec<PairToJ>,
-    spin: Vec<f64>,
-    /// `spin` was computed from the current ω (by the drift pass).
-    spin_fresh: bool,
-    factors: Vec<PairFactors>,
+    /// What the pair kernel reads of each particle, packed (see [`Hot`]).
+    hot: Vec<Hot>,
+    /// `hot` was written from the current state (by the drift pass).
+    hot_fresh: bool,
+    laws: Vec<LawConstants>,
 }
-
-/// Rows per task in the pair kernel's recursive split.
-const PAIR_GRAIN: usize = 256;
 
 /// A DEM system: particles, boundaries, materials and the integrator state.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -226,6 +213,34 @@ impl Simulation {
         Ok(())
     }
 
+    /// Stores the particles in the order of a grid of cells one particle diameter wide
+    /// (z, then y, then x), so that neighbours sit close in memory; ids are kept. Like
+    /// [`Simulation::retain_particles`] it resets contact histories: call it on a new system,
+    /// before any index is kept elsewhere.
+    pub fn sort_spatially(&mut self) {
+        let p = &self.particles;
+        if p.is_empty() {
+            return;
+        }
+        let cell = 2.0 * p.radius_range().1;
+        let lo = p
+            .position
+            .iter()
+            .fold(Vec3::repeat(f64::INFINITY), |a, x| a.inf(x));
+        let key = |x: &Vec3| {
+            let c = (x - lo) / cell;
+            (c.z as u64, c.y as u64, c.x as u64)
+        };
+        let mut order: Vec<usize> = (0..p.len()).collect();
+        order.sort_by_key(|&k| key(&p.position[k]));
+        self.particles.permute(&order);
+        let n = self.particles.len();
+        self.slot_count = vec![0; n];
+        self.slots = vec![[EMPTY; WALL_SLOTS]; n];
+        self.neighbors.clear();
+        self.forces_valid = false;
+    }
+
     /// Adds a plane wall; returns its index.
     pub fn add_wall(&mut self, wall: PlaneWall) -> usize {
         self.walls.push(wall);
@@ -244,6 +259,21 @@ impl Simulation {
     /// Pairs currently in the neighbour list.
     pub fn neighbor_pairs(&self) -> usize {
         self.neighbors.pair_count()
+    }
+
+    /// Pairs of the neighbour list whose spheres touch or overlap (within touching distance
+    /// plus the largest JKR cut-off gap): a statistic, computed on demand.
+    pub fn pairs_in_contact(&self) -> usize {
+        let p = &self.particles;
+        let gap = self.largest_cutoff_gap();
+        let nl = &self.neighbors;
+        (0..nl.pair_count())
+            .filter(|&k| {
+                let (i, j) = (nl.pair_i[k] as usize, nl.pair_j[k] as usize);
+                let reach = p.radius[i] + p.radius[j] + gap;
+                (p.position[i] - p.position[j]).norm_squared() < reach * reach
+            })
+            .count()
     }
 
     /// Neighbour-list builds so far.
@@ -361,23 +391,24 @@ impl Simulation {
     fn kick_drift(&mut self, h: f64, dt: f64) -> Result<Option<f64>> {
         let (lo, hi) = (self.config.domain_min, self.config.domain_max);
         let p = &mut self.particles;
-        let (force, torque, mass, radius) = (&p.force, &p.torque, &p.mass, &p.radius);
+        let (force, torque, mass, radius, material) =
+            (&p.force, &p.torque, &p.mass, &p.radius, &p.material);
         let reference = self.neighbors.reference_positions(p.len());
-        let spin = &mut self.scratch.spin;
-        spin.resize(p.len(), 0.0);
+        let hot = &mut self.scratch.hot;
+        hot.resize(p.len(), Hot::default());
         let (bad, moved2) = p
             .position
             .par_iter_mut()
             .zip(p.velocity.par_iter_mut())
             .zip(p.omega.par_iter_mut())
-            .zip(spin.par_iter_mut())
+            .zip(hot.par_iter_mut())
             .enumerate()
             .with_min_len(2048)
             .map(|(i, (((x, v), w), s))| {
                 *v += force[i] * (h / mass[i]);
                 *w += torque[i] * (h / (0.4 * mass[i] * radius[i] * radius[i]));
-                *s = inverse_spin(w);
                 *x += *v * dt;
+                *s = Hot::of(*x, radius[i], *v, mass[i], *w, material[i]);
                 let ok = x.iter().all(|c| c.is_finite())
                     && x.x >= lo.x
                     && x.y >= lo.y
@@ -389,7 +420,7 @@ impl Simulation {
                 (if ok { usize::MAX } else { i }, moved2)
             })
             .reduce(|| (usize::MAX, 0.0), |a, b| (a.0.min(b.0), a.1.max(b.1)));
-        self.scratch.spin_fresh = true;
+        self.scratch.hot_fresh = true;
         let moved = reference.map(|_| moved2.sqrt());
         if bad != usize::MAX {
             let x = p.position[bad];
@@ -435,21 +466,31 @@ impl Simulation {
         let materials = &self.materials;
         let n_mat = materials.len();
         let scratch = &mut self.scratch;
-        scratch.factors.clear();
-        scratch.factors.extend(
-            (0..n_mat * n_mat).map(|k| PairFactors::new(materials.constants(k / n_mat, k % n_mat))),
-        );
+        scratch.laws.clear();
+        scratch.laws.extend((0..n_mat * n_mat).map(|k| {
+            let c = materials.constants(k / n_mat, k % n_mat);
+            LawConstants::new(c, &PairFactors::new(c))
+        }));
         let p = &self.particles;
         // 1/|ω| once per particle (the rolling torque of every contact needs it); a step has
         // it from the drift pass.
-        if !std::mem::take(&mut scratch.spin_fresh) || scratch.spin.len() != p.len() {
-            scratch.spin.resize(p.len(), 0.0);
+        if !std::mem::take(&mut scratch.hot_fresh) || scratch.hot.len() != p.len() {
+            scratch.hot.resize(p.len(), Hot::default());
             scratch
-                .spin
+                .hot
                 .par_iter_mut()
-                .zip(p.omega.par_iter())
+                .enumerate()
                 .with_min_len(4096)
-                .for_each(|(s, w)| *s = inverse_spin(w));
+                .for_each(|(i, s)| {
+                    *s = Hot::of(
+                        p.position[i],
+                        p.radius[i],
+                        p.velocity[i],
+                        p.mass[i],
+                        p.omega[i],
+                        p.material[i],
+                    )
+                });
         }
         let nl = &mut self.neighbors;
         scratch.to_j.resize(nl.pair_count(), PairToJ::default());
@@ -463,11 +504,9 @@ impl Simulation {
         let p = &self.particles;
         let (row_start, pair_j, history) = nl.rows_and_history_mut();
         let ctx = PairKernel {
-            p,
-            materials,
-            factors: &scratch.factors,
+            laws: &scratch.laws,
             n_mat,
-            spin: &scratch.spin,
+            hot: &scratch.hot,
             row_start,
             pair_j,
             gap,
@@ -638,146 +677,6 @@ fn add_second_shares(
         torque += o.torque_j;
     }
     (force, torque)
-}
-
-/// Inputs of the pair kernel, shared by every task.
-struct PairKernel<'a> {
-    p: &'a Particles,
-    materials: &'a MaterialSet,
-    factors: &'a [PairFactors],
-    n_mat: usize,
-    spin: &'a [f64],
-    row_start: &'a [u32],
-    pair_j: &'a [u32],
-    gap: f64,
-    dt: f64,
-    gravity: Vec3,
-}
-
-impl PairKernel<'_> {
-    /// Rows `i0..i1`; the slices hold exactly those rows' pairs and particles. Returns the
-    /// worst overlap ratio and its pair (first pair on ties, 0 when none overlaps).
-    #[allow(clippy::too_many_arguments)]
-    fn rows(
-        &self,
-        i0: usize,
-        i1: usize,
-        history: &mut [Vec3],
-        to_j: &mut [PairToJ],
-        force: &mut [Vec3],
-        torque: &mut [Vec3],
-    ) -> (f64, usize) {
-        if i1 - i0 > PAIR_GRAIN {
-            let mid = i0 + (i1 - i0) / 2;
-            let split = (self.row_start[mid] - self.row_start[i0]) as usize;
-            let (h0, h1) = history.split_at_mut(split);
-            let (o0, o1) = to_j.split_at_mut(split);
-            let (f0, f1) = force.split_at_mut(mid - i0);
-            let (t0, t1) = torque.split_at_mut(mid - i0);
-            let (a, b) = rayon::join(
-                || self.rows(i0, mid, h0, o0, f0, t0),
-                || self.rows(mid, i1, h1, o1, f1, t1),
-            );
-            return if b.0 > a.0 { b } else { a };
-        }
-        let base = self.row_start[i0] as usize;
-        let mut worst = (0.0, usize::MAX);
-        for i in i0..i1 {
-            let (f, t) = self.row(i, base, history, to_j, &mut worst);
-            force[i - i0] = f;
-            torque[i - i0] = t;
-        }
-        worst
-    }
-
-    /// One row: the pairs (i, j > i). Returns i's force (gravity included) and torque.
-    #[inline]
-    fn row(
-        &self,
-        i: usize,
-        base: usize,
-        history: &mut [Vec3],
-        to_j: &mut [PairToJ],
-        worst: &mut (f64, usize),
-    ) -> (Vec3, Vec3) {
-        let p = self.p;
-        let (xi_pos, ri, mi, vi, wi, si) = (
-            p.position[i],
-            p.radius[i],
-            p.mass[i],
-            p.velocity[i],
-            p.omega[i],
-            self.spin[i],
-        );
-        let mat_i = p.material[i] as usize;
-        let mut force = self.gravity * mi;
-        let mut torque = Vec3::zeros();
-        let (k0, k1) = (self.row_start[i] as usize, self.row_start[i + 1] as usize);
-        for k in k0..k1 {
-            let j = self.pair_j[k] as usize;
-            let (xi, out) = (&mut history[k - base], &mut to_j[k - base]);
-            let d = xi_pos - p.position[j];
-            let dist2 = d.norm_squared();
-            let rj = p.radius[j];
-            let reach = ri + rj + self.gap;
-            if dist2 >= reach * reach {
-                *xi = Vec3::zeros();
-                *out = PairToJ::default();
-                continue;
-            }
-            let dist = dist2.sqrt();
-            let n = d * (1.0 / dist);
-            let delta = ri + rj - dist;
-            let arm_i = ri - 0.5 * delta;
-            let arm_j = rj - 0.5 * delta;
-            let v_rel = vi - p.velocity[j] - (wi * arm_i + p.omega[j] * arm_j).cross(&n);
-            let mj = p.mass[j];
-            let g = ContactGeometry {
-                overlap: delta,
-                normal: n,
-                relative_velocity: v_rel,
-                r_star: ri * rj / (ri + rj),
-                m_star: mi * mj / (mi + mj),
-            };
-            let mat_j = p.material[j] as usize;
-            let k_ij: &PairConstants = self.materials.constants(mat_i, mat_j);
-            let m = mat_i * self.n_mat + mat_j;
-            match contact::pair_force_with(k_ij, &self.factors[m], &g, xi, self.dt) {
-                None => {
-                    *xi = Vec3::zeros();
-                    *out = PairToJ::default();
-                }
-                Some(c) => {
-                    let tq = n.cross(&c.tangential);
-                    force += c.force;
-                    torque += -tq * arm_i
-                        + rolling_torque_with_inverse_spin(
-                            k_ij.rolling_friction,
-                            c.repulsive_normal,
-                            arm_i,
-                            &wi,
-                            si,
-                        );
-                    *out = PairToJ {
-                        force: c.force,
-                        torque_j: -tq * arm_j
-                            + rolling_torque_with_inverse_spin(
-                                k_ij.rolling_friction,
-                                c.repulsive_normal,
-                                arm_j,
-                                &p.omega[j],
-                                self.spin[j],
-                            ),
-                    };
-                }
-            }
-            let ratio = delta / ri.min(rj);
-            if ratio > worst.0 {
-                *worst = (ratio, k);
-            }
-        }
-        (force, torque)
-    }
 }
 
 /// A candidate wall/triangle contact found for one particle.

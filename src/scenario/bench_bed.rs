@@ -25,6 +25,9 @@ pub fn box_footprint(particles: usize) -> (f64, f64) {
     }
 }
 
+/// Height of the peer deck's box, m (the domain reaches twice as high).
+const BOX_HEIGHT: f64 = 0.6;
+
 /// Plate-drag speed, m/s (5 km/h).
 pub const PLATE_SPEED: f64 = 5.0 / 3.6;
 
@@ -51,30 +54,12 @@ pub fn settled_bed(
             ),
         }
     }
-    let layer = &model.layers[0];
-    let radius = layer.particle_radius_mm * 1e-3;
-    let spread = model.radius_spread_percent / 100.0;
-    let set = model.material_set()?;
-    let dt = time_step_from_fraction(&set, &[(0, radius * (1.0 - spread))], 0.2)?;
     let (lx, ly) = box_footprint(particles);
-    let height = 0.6;
-    let cfg = SimConfig::new(
-        dt,
-        0.25 * radius * (1.0 - spread),
-        Vec3::new(-0.05, -0.05, -0.05),
-        Vec3::new(lx + 0.05, ly + 0.05, 2.0 * height),
-    );
-    let mut sim = Simulation::new(cfg, set)?;
-    let steel = model.steel_index();
-    sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::z(), steel));
-    sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::x(), steel));
-    sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::y(), steel));
-    sim.add_wall(PlaneWall::new(Vec3::new(lx, ly, 0.0), -Vec3::x(), steel));
-    sim.add_wall(PlaneWall::new(Vec3::new(lx, ly, 0.0), -Vec3::y(), steel));
+    let (mut sim, radius, spread) = empty_box(model, lx, ly)?;
     let r_max = radius * (1.0 + spread);
     let fill = LatticeFill {
         lo: Vec3::repeat(1.02 * r_max),
-        hi: Vec3::new(lx - 1.02 * r_max, ly - 1.02 * r_max, 2.0 * height),
+        hi: Vec3::new(lx - 1.02 * r_max, ly - 1.02 * r_max, 2.0 * BOX_HEIGHT),
         radius,
         spread,
         material: 0,
@@ -93,7 +78,7 @@ pub fn settled_bed(
     // Settle until the mean speed is below 5 mm/s, or 1 s of simulated time.
     let mass = sim.particles.mass.iter().sum::<f64>() / particles as f64;
     let ke_rest = 0.5 * mass * 0.005f64.powi(2) * particles as f64;
-    let chunk = (0.01 / dt).ceil() as u64;
+    let chunk = (0.01 / sim.config.time_step).ceil() as u64;
     while sim.time < 1.0 {
         sim.run(chunk)?;
         let ke = sim.particles.kinetic_energy();
@@ -103,6 +88,97 @@ pub fn settled_bed(
         }
     }
     sim.save_checkpoint(&path)?;
+    Ok(sim)
+}
+
+/// The peer deck's box `lx × ly` (five steel walls, no particles), with the plough layer's
+/// time step (20 % of Rayleigh for the smallest radius) and skin; returns the nominal radius
+/// and the radius spread fraction alongside.
+fn empty_box(model: &SoilModel, lx: f64, ly: f64) -> Result<(Simulation, f64, f64)> {
+    let layer = &model.layers[0];
+    let radius = layer.particle_radius_mm * 1e-3;
+    let spread = model.radius_spread_percent / 100.0;
+    let set = model.material_set()?;
+    let dt = time_step_from_fraction(&set, &[(0, radius * (1.0 - spread))], 0.2)?;
+    let cfg = SimConfig::new(
+        dt,
+        0.25 * radius * (1.0 - spread),
+        Vec3::new(-0.05, -0.05, -0.05),
+        Vec3::new(lx + 0.05, ly + 0.05, 2.0 * BOX_HEIGHT),
+    );
+    let mut sim = Simulation::new(cfg, set)?;
+    let steel = model.steel_index();
+    sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::z(), steel));
+    sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::x(), steel));
+    sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::y(), steel));
+    sim.add_wall(PlaneWall::new(Vec3::new(lx, ly, 0.0), -Vec3::x(), steel));
+    sim.add_wall(PlaneWall::new(Vec3::new(lx, ly, 0.0), -Vec3::y(), steel));
+    Ok((sim, radius, spread))
+}
+
+/// The peer's own settled bed, read from its plain particle list (`bed_<size>.dump`, LAMMPS
+/// text dump with columns `id radius x y z vx vy vz`, SI units): the identical spheres in the
+/// identical box, with Table 1 plough-layer properties. Angular velocities start at zero.
+pub fn bed_from_dump(model: &SoilModel, path: &Path) -> Result<Simulation> {
+    let bad = |message: String| Error::Input {
+        file: path.display().to_string(),
+        message,
+    };
+    let text =
+        std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read the peer bed: {e}")))?;
+    let lines: Vec<&str> = text.lines().collect();
+    let find = |item: &str| {
+        lines
+            .iter()
+            .position(|l| l.starts_with(item))
+            .ok_or_else(|| bad(format!("no `{item}` line: not a LAMMPS/LIGGGHTS text dump")))
+    };
+    let nums = |line: &str| -> Result<Vec<f64>> {
+        line.split_whitespace()
+            .map(|t| t.parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|e| bad(format!("`{line}`: {e}")))
+    };
+    let b = find("ITEM: BOX BOUNDS")?;
+    let bound = |k: usize| -> Result<f64> {
+        let v = nums(lines.get(b + 1 + k).copied().unwrap_or(""))?;
+        match v.as_slice() {
+            [lo, hi, ..] if *lo == 0.0 && hi > lo => Ok(*hi),
+            _ => Err(bad(format!(
+                "box bound {k} must run from 0 to a positive size"
+            ))),
+        }
+    };
+    let (lx, ly) = (bound(0)?, bound(1)?);
+    let a = find("ITEM: ATOMS")?;
+    let columns: Vec<&str> = lines[a].split_whitespace().skip(2).collect();
+    let want = ["id", "radius", "x", "y", "z", "vx", "vy", "vz"];
+    if columns != want {
+        return Err(bad(format!(
+            "atom columns are {columns:?}; expected {want:?} (the peer deck's write_dump)"
+        )));
+    }
+    let (mut sim, _, _) = empty_box(model, lx, ly)?;
+    let mut rows: Vec<Vec<f64>> = lines[a + 1..]
+        .iter()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| nums(l))
+        .collect::<Result<_>>()?;
+    if rows.iter().any(|r| r.len() != want.len()) {
+        return Err(bad("an atom line does not have 8 columns".into()));
+    }
+    // Peer ids order the particles (the dump lists them in its processors' order).
+    rows.sort_by(|p, q| p[0].total_cmp(&q[0]));
+    for r in &rows {
+        let i = sim.add_particle(Vec3::new(r[2], r[3], r[4]), r[1], 0, 0)?;
+        sim.particles.velocity[i] = Vec3::new(r[5], r[6], r[7]);
+    }
+    if sim.particles.is_empty() {
+        return Err(bad("the dump holds no atoms".into()));
+    }
+    // The dump lists spheres in pouring order, scattered in space; LIGGGHTS itself re-sorts
+    // its atoms spatially every 1000 steps (atom_modify sort).
+    sim.sort_spatially();
     Ok(sim)
 }
 
@@ -167,8 +243,14 @@ pub struct BenchResult {
     pub model: String,
     /// `settled` or `plate` (plate dragged at 5 km/h).
     pub case: String,
+    /// Which bed: `subsoil` (ours, settled by `settled_bed`) or the peer dump's path.
+    pub bed: String,
     /// Neighbour-list builds during the timed steps.
     pub neighbor_builds: u64,
+    /// Neighbour-list pairs per particle at the end (each pair counted once).
+    pub pairs_per_particle: f64,
+    /// Pairs in contact per particle at the end (each pair counted once).
+    pub contacts_per_particle: f64,
 }
 
 /// Times `steps` steps after `warmup` untimed ones on `threads` threads.
@@ -179,6 +261,7 @@ pub fn time_steps(
     threads: usize,
     model: &str,
     case: &str,
+    bed: &str,
 ) -> Result<BenchResult> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -201,7 +284,10 @@ pub fn time_steps(
             particle_steps_per_s: sim.particles.len() as f64 * steps as f64 / wall,
             model: model.into(),
             case: case.into(),
+            bed: bed.into(),
             neighbor_builds: sim.neighbor_builds() - builds,
+            pairs_per_particle: sim.neighbor_pairs() as f64 / sim.particles.len() as f64,
+            contacts_per_particle: sim.pairs_in_contact() as f64 / sim.particles.len() as f64,
         })
     })
 }

@@ -80,31 +80,61 @@ pub fn contact_radius_sqrt_scaled(
 /// correction removes the cancellation in `r`.
 #[inline]
 pub fn largest_root(c: f64, q: f64) -> f64 {
+    match largest_root_fast(c, q) {
+        (x, true) => x,
+        _ => largest_root_with(c, q, f64::cbrt),
+    }
+}
+
+/// [`largest_root`] without branches, for the batched force loop: the root and whether it
+/// is valid (false when the cube root's argument is not a positive normal number, which
+/// needs the slow cube root).
+#[inline(always)]
+pub fn largest_root_fast(c: f64, q: f64) -> (f64, bool) {
+    let (x, arg) = largest_root_parts(c, q, cbrt_normal);
+    (x, (f64::MIN_POSITIVE..f64::INFINITY).contains(&arg))
+}
+
+#[inline(always)]
+fn largest_root_with(c: f64, q: f64, cbrt: impl Fn(f64) -> f64) -> f64 {
+    largest_root_parts(c, q, cbrt).0
+}
+
+/// The closed form; returns the root and the cube root's argument.
+#[inline(always)]
+fn largest_root_parts(c: f64, q: f64, cbrt: impl Fn(f64) -> f64) -> (f64, f64) {
     let h = c * c * (1.0 / 16.0);
     let p3 = q * (1.0 / 3.0);
     let disc = (h * h + p3 * p3 * p3).max(0.0);
-    let u = cbrt_positive(h + disc.sqrt());
+    let arg = h + disc.sqrt();
+    let u = cbrt(arg);
     let v = p3 / u;
     let r = (u * u + p3 + v * v).sqrt();
     let s = 0.5 * c / r;
-    let mut x = 0.5 * (s + (4.0 * r - s * s).max(0.0).sqrt());
-    if q < 0.0 {
-        // In a gap the terms of r partly cancel: one Newton step restores full accuracy.
-        let x3 = x * x * x;
-        x -= (x3 * x - c * x - q) / (4.0 * x3 - c);
-    }
-    x
+    let x = 0.5 * (s + (4.0 * r - s * s).max(0.0).sqrt());
+    // In a gap the terms of r partly cancel: one Newton step restores full accuracy.
+    let x3 = x * x * x;
+    let newton = x - (x3 * x - c * x - q) / (4.0 * x3 - c);
+    (if q < 0.0 { newton } else { x }, arg)
 }
 
 /// Cube root of a positive normal number to ~1e-14 relative: an exponent-thirding bit
 /// estimate (~3 %) and two Halley steps. `f64::cbrt` is a software routine here and was the
-/// single most expensive call of the force loop.
-#[inline]
+/// single most expensive call of the force loop. The estimate uses the high word only, so
+/// that it vectorises (32-bit division by 3).
+#[cfg(test)]
 fn cbrt_positive(x: f64) -> f64 {
     if !(f64::MIN_POSITIVE..f64::INFINITY).contains(&x) {
         return x.cbrt();
     }
-    let mut y = f64::from_bits(x.to_bits() / 3 + 0x2a9f_7893_782d_a1ce);
+    cbrt_normal(x)
+}
+
+/// [`cbrt_positive`] for an argument known to be a positive normal number.
+#[inline(always)]
+fn cbrt_normal(x: f64) -> f64 {
+    let hi = (x.to_bits() >> 32) as u32;
+    let mut y = f64::from_bits(u64::from(hi / 3 + 0x2a9f_7893) << 32);
     for _ in 0..2 {
         let y3 = y * y * y;
         y *= (y3 + 2.0 * x) / (2.0 * y3 + x);

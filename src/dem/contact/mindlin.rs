@@ -2,48 +2,48 @@
 
 use crate::dem::mesh::Vec3;
 
-/// Carries the tangential displacement `xi` into the current tangent plane (normal `n`),
+/// The tangential displacement `xi` carried into the current tangent plane (normal `n`),
 /// keeping its length, so a rotating contact does not lose or gain spring energy.
-#[inline]
-pub fn rotate_into_plane(xi: &mut Vec3, n: &Vec3) {
+/// Written with selects, not branches, so a batch of contacts vectorises.
+#[inline(always)]
+pub fn rotated_into_plane(xi: Vec3, n: &Vec3) -> Vec3 {
     let len2 = xi.norm_squared();
-    if len2 == 0.0 {
-        return;
-    }
-    let projected = *xi - n * xi.dot(n);
+    let projected = xi - n * xi.dot(n);
     let p2 = projected.norm_squared();
-    *xi = if p2 > 0.0 {
+    let scaled = if p2 > 0.0 {
         projected * (len2 / p2).sqrt()
     } else {
         Vec3::zeros()
     };
+    if len2 == 0.0 { xi } else { scaled }
 }
 
-/// Tangential force on particle i.
-///
-/// `xi` is the pair's accumulated tangential displacement (updated here), `v_t` the relative
-/// tangential velocity of i against j at the contact, `stiffness` `S_t = 8 G* a`,
-/// `damping` the viscous coefficient, `limit` the Coulomb bound `μ_s F_n` (F_n the repulsive
-/// part). While sliding the force sits on the bound along the spring's direction, the spring
-/// is clipped to match, and there is no tangential damping.
+/// [`rotated_into_plane`] in place.
 #[inline]
-pub fn tangential_force(
-    xi: &mut Vec3,
+pub fn rotate_into_plane(xi: &mut Vec3, n: &Vec3) {
+    *xi = rotated_into_plane(*xi, n);
+}
+
+/// The sticking spring: returns the new displacement, the spring force and the total
+/// (spring + damping) tangential force, before Coulomb's limit.
+#[inline(always)]
+pub fn stick(
+    xi: Vec3,
     n: &Vec3,
     v_t: &Vec3,
     dt: f64,
     stiffness: f64,
     damping: f64,
-    limit: f64,
-) -> Vec3 {
-    rotate_into_plane(xi, n);
-    *xi += v_t * dt;
-    let spring = -stiffness * *xi;
-    let total = spring - damping * v_t;
-    let limit = limit.max(0.0);
-    if total.norm_squared() <= limit * limit {
-        return total;
-    }
+) -> (Vec3, Vec3, Vec3) {
+    let xi = rotated_into_plane(xi, n) + v_t * dt;
+    let spring = -stiffness * xi;
+    (xi, spring, spring - damping * v_t)
+}
+
+/// A sliding contact: the force sits on the bound `limit` along the spring's direction, the
+/// spring (`xi`) is clipped to match, and there is no tangential damping.
+#[inline]
+pub fn slide(spring: &Vec3, v_t: &Vec3, stiffness: f64, limit: f64, xi: &mut Vec3) -> Vec3 {
     let s = spring.norm();
     let dir = if s > 0.0 {
         spring / s
@@ -57,6 +57,31 @@ pub fn tangential_force(
         Vec3::zeros()
     };
     f
+}
+
+/// Tangential force on particle i.
+///
+/// `xi` is the pair's accumulated tangential displacement (updated here), `v_t` the relative
+/// tangential velocity of i against j at the contact, `stiffness` `S_t = 8 G* a`,
+/// `damping` the viscous coefficient, `limit` the Coulomb bound `μ_s F_n` (F_n the repulsive
+/// part). While sliding see [`slide`].
+#[inline]
+pub fn tangential_force(
+    xi: &mut Vec3,
+    n: &Vec3,
+    v_t: &Vec3,
+    dt: f64,
+    stiffness: f64,
+    damping: f64,
+    limit: f64,
+) -> Vec3 {
+    let (new, spring, total) = stick(*xi, n, v_t, dt, stiffness, damping);
+    let limit = limit.max(0.0);
+    if total.norm_squared() <= limit * limit {
+        *xi = new;
+        return total;
+    }
+    slide(&spring, v_t, stiffness, limit, xi)
 }
 
 #[cfg(test)]

@@ -60,6 +60,149 @@ impl PairFactors {
     }
 }
 
+/// Everything a contact law needs of a material pair, in the form the force loop uses
+/// (the constants and their radius-independent square roots).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LawConstants {
+    /// Effective Young's modulus E*, Pa.
+    pub e_star: f64,
+    /// Effective shear modulus G*, Pa.
+    pub g_star: f64,
+    /// Damping factor (see [`PairConstants::damping`]).
+    pub damping: f64,
+    /// Coulomb friction μ_s.
+    pub static_friction: f64,
+    /// Rolling friction μ_r.
+    pub rolling_friction: f64,
+    /// Surface energy γ, J/m² (JKR when > 0).
+    pub surface_energy: f64,
+    /// See [`PairFactors`].
+    pub factors: PairFactors,
+}
+
+impl LawConstants {
+    /// The constants of `k` with their factors `f`.
+    #[inline]
+    pub fn new(k: &PairConstants, f: &PairFactors) -> Self {
+        LawConstants {
+            e_star: k.e_star,
+            g_star: k.g_star,
+            damping: k.damping,
+            static_friction: k.static_friction,
+            rolling_friction: k.rolling_friction,
+            surface_energy: k.surface_energy,
+            factors: *f,
+        }
+    }
+
+    /// True when the pair is cohesive (JKR).
+    #[inline(always)]
+    pub fn jkr(&self) -> bool {
+        self.surface_energy > 0.0
+    }
+}
+
+/// A contact evaluated up to Coulomb's limit: the force it exerts if it sticks.
+#[derive(Debug, Clone, Copy)]
+pub struct Stick {
+    /// Normal force `n f_n` (elastic, cohesive, damping), N.
+    pub normal: Vec3,
+    /// Tangential force if the contact sticks (spring + damping), N.
+    pub tangential: Vec3,
+    /// Tangential spring force, N.
+    pub spring: Vec3,
+    /// Tangential relative velocity, m/s.
+    pub v_t: Vec3,
+    /// Tangential displacement after this step if the contact sticks, m.
+    pub history: Vec3,
+    /// Tangential stiffness S_t, N/m.
+    pub s_t: f64,
+    /// Coulomb limit μ_s F_repulsive (≥ 0), N.
+    pub limit: f64,
+    /// Repulsive normal force (Hertz part), N.
+    pub repulsive: f64,
+    /// The stick force exceeds Coulomb's limit: [`slide`] must replace `tangential`.
+    pub slides: bool,
+}
+
+/// Contact radius `a` and `x = √a` of an overlap `delta` (JKR or Hertz), or `None` when the
+/// pair exerts no force (below the JKR cut-off, or not touching without cohesion).
+#[inline]
+pub fn contact_radius(lc: &LawConstants, delta: f64, r_star: f64) -> Option<(f64, f64)> {
+    if lc.jkr() {
+        let x = jkr::contact_radius_sqrt_scaled(
+            delta,
+            r_star,
+            lc.factors.sqrt_4_pi_gamma_over_e,
+            || jkr::cutoff_overlap(lc.e_star, r_star, lc.surface_energy),
+        )?;
+        Some((x * x, x))
+    } else {
+        if delta <= 0.0 {
+            return None;
+        }
+        // x is not used without cohesion.
+        Some((hertz::contact_radius(r_star, delta), 0.0))
+    }
+}
+
+/// The contact law up to Coulomb's limit, for contact radius `a` (and `x = √a`, used with
+/// JKR). `xi` is the tangential history before the step. Branch-free, so that the batched
+/// force loop can evaluate many contacts at once.
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+pub fn stick(lc: &LawConstants, g: &ContactGeometry, a: f64, x: f64, xi: Vec3, dt: f64) -> Stick {
+    let repulsive = hertz::elastic_force(lc.e_star, g.r_star, a);
+    let elastic = if lc.jkr() {
+        -4.0 * lc.factors.sqrt_pi_gamma_e * a * x + repulsive
+    } else {
+        repulsive
+    };
+    let n = g.normal;
+    let v = g.relative_velocity;
+    let v_n = v.dot(&n);
+    let v_t = v - n * v_n;
+    let s_n = hertz::normal_stiffness(lc.e_star, a);
+    let s_t = hertz::tangential_stiffness(lc.g_star, a);
+    // No clipping of the damped normal force at zero: Chung & Ooi test 3 needs the small
+    // negative tail at the end of contact to return e_out = e_in.
+    let c_n = hertz::damping_coefficient(lc.damping, s_n, g.m_star);
+    let f_n = elastic - c_n * v_n;
+    // S_t/S_n = 4G*/E* for every contact of the pair: one square root instead of two.
+    let c_t = c_n * lc.factors.sqrt_st_over_sn;
+    let (history, spring, tangential) = mindlin::stick(xi, &n, &v_t, dt, s_t, c_t);
+    let limit = (lc.static_friction * repulsive).max(0.0);
+    Stick {
+        normal: n * f_n,
+        tangential,
+        spring,
+        v_t,
+        history,
+        s_t,
+        limit,
+        repulsive,
+        // Negated on purpose: a NaN slides, as it did behind the scalar law's `t² <= limit²`.
+        slides: !(tangential.norm_squared() <= limit * limit),
+    }
+}
+
+/// Completes a [`Stick`] into the contact's force, applying Coulomb's limit when it slides;
+/// `xi` receives the new tangential history.
+#[inline]
+pub fn finish(s: &Stick, xi: &mut Vec3) -> ContactForce {
+    let f_t = if s.slides {
+        mindlin::slide(&s.spring, &s.v_t, s.s_t, s.limit, xi)
+    } else {
+        *xi = s.history;
+        s.tangential
+    };
+    ContactForce {
+        force: s.normal + f_t,
+        tangential: f_t,
+        repulsive_normal: s.repulsive,
+    }
+}
+
 /// Hertz–Mindlin (+ JKR when γ > 0) force of one pair; `None` when out of range, in which
 /// case the caller forgets the pair's tangential history. `xi` is that history.
 #[inline]
@@ -72,7 +215,7 @@ pub fn pair_force(
     pair_force_with(k, &PairFactors::new(k), g, xi, dt)
 }
 
-/// [`pair_force`] with the pair's [`PairFactors`] precomputed (the force loop's form).
+/// [`pair_force`] with the pair's [`PairFactors`] precomputed.
 #[inline]
 pub fn pair_force_with(
     k: &PairConstants,
@@ -81,38 +224,7 @@ pub fn pair_force_with(
     xi: &mut Vec3,
     dt: f64,
 ) -> Option<ContactForce> {
-    let delta = g.overlap;
-    let (a, repulsive, elastic) = if k.surface_energy > 0.0 {
-        let x = jkr::contact_radius_sqrt_scaled(delta, g.r_star, f.sqrt_4_pi_gamma_over_e, || {
-            jkr::cutoff_overlap(k.e_star, g.r_star, k.surface_energy)
-        })?;
-        let a = x * x;
-        let repulsive = hertz::elastic_force(k.e_star, g.r_star, a);
-        (a, repulsive, -4.0 * f.sqrt_pi_gamma_e * a * x + repulsive)
-    } else {
-        if delta <= 0.0 {
-            return None;
-        }
-        let a = hertz::contact_radius(g.r_star, delta);
-        let repulsive = hertz::elastic_force(k.e_star, g.r_star, a);
-        (a, repulsive, repulsive)
-    };
-    let n = g.normal;
-    let v = g.relative_velocity;
-    let v_n = v.dot(&n);
-    let v_t = v - n * v_n;
-    let s_n = hertz::normal_stiffness(k.e_star, a);
-    let s_t = hertz::tangential_stiffness(k.g_star, a);
-    // No clipping of the damped normal force at zero: Chung & Ooi test 3 needs the small
-    // negative tail at the end of contact to return e_out = e_in.
-    let c_n = hertz::damping_coefficient(k.damping, s_n, g.m_star);
-    let f_n = elastic - c_n * v_n;
-    // S_t/S_n = 4G*/E* for every contact of the pair: one square root instead of two.
-    let c_t = c_n * f.sqrt_st_over_sn;
-    let f_t = mindlin::tangential_force(xi, &n, &v_t, dt, s_t, c_t, k.static_friction * repulsive);
-    Some(ContactForce {
-        force: n * f_n + f_t,
-        tangential: f_t,
-        repulsive_normal: repulsive,
-    })
+    let lc = LawConstants::new(k, f);
+    let (a, x) = contact_radius(&lc, g.overlap, g.r_star)?;
+    Some(finish(&stick(&lc, g, a, x, *xi, dt), xi))
 }

@@ -1,0 +1,688 @@
+//! The pair kernel: the force of every neighbour-list pair, in batches that vectorise.
+//!
+//! Rows (the pairs (i, j > i) of particle i) are split recursively into disjoint slices, so
+//! tasks share nothing and need no atomics. Within a slice, the pairs in range are copied
+//! into a [`Batch`] of up to [`BATCH`] contacts laid out as a structure of arrays; the contact
+//! law runs over the batch without branches, which the compiler turns into SIMD. Contacts
+//! that slide, or whose cube root needs the slow routine, are evaluated again one at a time by
+//! the scalar law. Every operation is the scalar law's, in the same order, and each particle's
+//! force is summed in the same order (gravity, then its pairs in list order): batching
+//! changes no bit of the result.
+
+use crate::dem::contact::{
+    self, ContactGeometry, LawConstants, jkr,
+    rolling::{inverse_spin, rolling_torque_with_inverse_spin},
+};
+use crate::dem::mesh::Vec3;
+
+/// What the pair kernel leaves for the second particle of a pair (the first one sums its
+/// row directly).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct PairToJ {
+    /// Force on the first particle (the second receives minus this), N.
+    pub force: Vec3,
+    /// Torque on the second particle, N·m.
+    pub torque_j: Vec3,
+}
+
+/// What the kernel reads of a particle, packed in two cache lines: position, radius,
+/// velocity and mass in the first (enough to test a pair and most of a contact), spin and
+/// material in the second. Written by the drift pass, so that a neighbour costs two cache
+/// misses, not one per field.
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(64))]
+pub(crate) struct Hot {
+    pub x: Vec3,
+    pub r: f64,
+    pub v: Vec3,
+    pub m: f64,
+    pub w: Vec3,
+    /// 1/|ω| (0 when not spinning).
+    pub s: f64,
+    pub material: u32,
+}
+
+impl Hot {
+    /// The packed record of one particle.
+    #[inline(always)]
+    pub fn of(x: Vec3, r: f64, v: Vec3, m: f64, w: Vec3, material: u16) -> Self {
+        Hot {
+            x,
+            r,
+            v,
+            m,
+            w,
+            s: inverse_spin(&w),
+            material: material as u32,
+        }
+    }
+}
+
+/// Rows per task in the recursive split.
+const PAIR_GRAIN: usize = 256;
+
+/// Contacts evaluated together (the batch's arrays stay in L1).
+pub(crate) const BATCH: usize = 64;
+
+/// Inputs of the pair kernel, shared by every task.
+pub(crate) struct PairKernel<'a> {
+    /// The particles, packed.
+    pub hot: &'a [Hot],
+    /// Law constants per material pair, `laws[a * n_mat + b]`.
+    pub laws: &'a [LawConstants],
+    pub n_mat: usize,
+    pub row_start: &'a [u32],
+    pub pair_j: &'a [u32],
+    /// Largest JKR cut-off gap, m.
+    pub gap: f64,
+    /// Increment of the tangential springs (0 when only evaluating forces).
+    pub dt: f64,
+    pub gravity: Vec3,
+}
+
+/// One pair as the law reads it.
+#[derive(Clone, Copy)]
+struct PairInput {
+    /// x_i − x_j.
+    d: Vec3,
+    dist2: f64,
+    ri: f64,
+    rj: f64,
+    mi: f64,
+    mj: f64,
+    vi: Vec3,
+    vj: Vec3,
+    wi: Vec3,
+    wj: Vec3,
+    /// 1/|ω_i|, 1/|ω_j|.
+    si: f64,
+    sj: f64,
+    /// Tangential history before the step.
+    xi: Vec3,
+    law: LawConstants,
+}
+
+/// What a pair gives.
+#[derive(Clone, Copy, Default)]
+struct PairOutput {
+    force: Vec3,
+    torque_i: Vec3,
+    torque_j: Vec3,
+    history: Vec3,
+}
+
+/// Contact geometry of a pair in range, with the lever arms of i and j.
+#[inline(always)]
+fn geometry(q: &PairInput) -> (ContactGeometry, f64, f64) {
+    let dist = q.dist2.sqrt();
+    let n = q.d * (1.0 / dist);
+    let delta = q.ri + q.rj - dist;
+    let arm_i = q.ri - 0.5 * delta;
+    let arm_j = q.rj - 0.5 * delta;
+    let v_rel = q.vi - q.vj - (q.wi * arm_i + q.wj * arm_j).cross(&n);
+    let g = ContactGeometry {
+        overlap: delta,
+        normal: n,
+        relative_velocity: v_rel,
+        r_star: q.ri * q.rj / (q.ri + q.rj),
+        m_star: q.mi * q.mj / (q.mi + q.mj),
+    };
+    (g, arm_i, arm_j)
+}
+
+/// Torques on i and j: the tangential force's moment plus rolling resistance.
+#[inline(always)]
+fn torques(
+    q: &PairInput,
+    n: &Vec3,
+    tangential: &Vec3,
+    repulsive: f64,
+    arm_i: f64,
+    arm_j: f64,
+) -> (Vec3, Vec3) {
+    let tq = n.cross(tangential);
+    let mu_r = q.law.rolling_friction;
+    (
+        -tq * arm_i + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_i, &q.wi, q.si),
+        -tq * arm_j + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_j, &q.wj, q.sj),
+    )
+}
+
+/// The scalar law for one pair in range (the path of sliding contacts). `None`: no force.
+fn pair_scalar(q: &PairInput, dt: f64) -> Option<PairOutput> {
+    let (g, arm_i, arm_j) = geometry(q);
+    let (a, x) = contact::contact_radius(&q.law, g.overlap, g.r_star)?;
+    let mut history = q.xi;
+    let c = contact::finish(&contact::stick(&q.law, &g, a, x, q.xi, dt), &mut history);
+    let (torque_i, torque_j) = torques(
+        q,
+        &g.normal,
+        &c.tangential,
+        c.repulsive_normal,
+        arm_i,
+        arm_j,
+    );
+    Some(PairOutput {
+        force: c.force,
+        torque_i,
+        torque_j,
+        history,
+    })
+}
+
+/// Structure-of-arrays columns of a batch.
+type Col = [f64; BATCH];
+type Col3 = [[f64; BATCH]; 3];
+
+#[inline(always)]
+fn get3(c: &Col3, k: usize) -> Vec3 {
+    Vec3::new(c[0][k], c[1][k], c[2][k])
+}
+
+#[inline(always)]
+fn set3(c: &mut Col3, k: usize, v: &Vec3) {
+    c[0][k] = v.x;
+    c[1][k] = v.y;
+    c[2][k] = v.z;
+}
+
+/// The inputs of up to [`BATCH`] contacts.
+struct BatchIn {
+    d: Col3,
+    dist2: Col,
+    ri: Col,
+    rj: Col,
+    mi: Col,
+    mj: Col,
+    vi: Col3,
+    vj: Col3,
+    wi: Col3,
+    wj: Col3,
+    si: Col,
+    sj: Col,
+    xi: Col3,
+    e_star: Col,
+    g_star: Col,
+    damping: Col,
+    static_friction: Col,
+    rolling_friction: Col,
+    surface_energy: Col,
+    sqrt_4_pi_gamma_over_e: Col,
+    sqrt_pi_gamma_e: Col,
+    sqrt_st_over_sn: Col,
+}
+
+/// The outputs of a batch; `scalar[k]`: evaluate contact k again with the scalar law.
+struct BatchOut {
+    force: Col3,
+    torque_i: Col3,
+    torque_j: Col3,
+    history: Col3,
+    ratio: Col,
+    scalar: [bool; BATCH],
+}
+
+/// Contacts gathered for evaluation.
+pub(crate) struct Batch {
+    n: usize,
+    /// Pair index, local to the task's slices.
+    pair: [u32; BATCH],
+    /// Row (first particle), local to the task's slices.
+    row: [u32; BATCH],
+    any_jkr: bool,
+    any_hertz: bool,
+    input: BatchIn,
+    out: BatchOut,
+}
+
+const Z: Col = [0.0; BATCH];
+const Z3: Col3 = [Z; 3];
+
+impl Batch {
+    fn new() -> Self {
+        Batch {
+            n: 0,
+            pair: [0; BATCH],
+            row: [0; BATCH],
+            any_jkr: false,
+            any_hertz: false,
+            input: BatchIn {
+                d: Z3,
+                dist2: Z,
+                ri: Z,
+                rj: Z,
+                mi: Z,
+                mj: Z,
+                vi: Z3,
+                vj: Z3,
+                wi: Z3,
+                wj: Z3,
+                si: Z,
+                sj: Z,
+                xi: Z3,
+                e_star: Z,
+                g_star: Z,
+                damping: Z,
+                static_friction: Z,
+                rolling_friction: Z,
+                surface_energy: Z,
+                sqrt_4_pi_gamma_over_e: Z,
+                sqrt_pi_gamma_e: Z,
+                sqrt_st_over_sn: Z,
+            },
+            out: BatchOut {
+                force: Z3,
+                torque_i: Z3,
+                torque_j: Z3,
+                history: Z3,
+                ratio: Z,
+                scalar: [false; BATCH],
+            },
+        }
+    }
+
+    fn push(&mut self, pair: usize, row: usize, q: &PairInput) {
+        let k = self.n;
+        self.pair[k] = pair as u32;
+        self.row[k] = row as u32;
+        self.any_jkr |= q.law.jkr();
+        self.any_hertz |= !q.law.jkr();
+        let b = &mut self.input;
+        set3(&mut b.d, k, &q.d);
+        b.dist2[k] = q.dist2;
+        b.ri[k] = q.ri;
+        b.rj[k] = q.rj;
+        b.mi[k] = q.mi;
+        b.mj[k] = q.mj;
+        set3(&mut b.vi, k, &q.vi);
+        set3(&mut b.vj, k, &q.vj);
+        set3(&mut b.wi, k, &q.wi);
+        set3(&mut b.wj, k, &q.wj);
+        b.si[k] = q.si;
+        b.sj[k] = q.sj;
+        set3(&mut b.xi, k, &q.xi);
+        let l = &q.law;
+        b.e_star[k] = l.e_star;
+        b.g_star[k] = l.g_star;
+        b.damping[k] = l.damping;
+        b.static_friction[k] = l.static_friction;
+        b.rolling_friction[k] = l.rolling_friction;
+        b.surface_energy[k] = l.surface_energy;
+        b.sqrt_4_pi_gamma_over_e[k] = l.factors.sqrt_4_pi_gamma_over_e;
+        b.sqrt_pi_gamma_e[k] = l.factors.sqrt_pi_gamma_e;
+        b.sqrt_st_over_sn[k] = l.factors.sqrt_st_over_sn;
+        self.n += 1;
+    }
+}
+
+impl BatchIn {
+    #[inline(always)]
+    fn get(&self, k: usize) -> PairInput {
+        PairInput {
+            d: get3(&self.d, k),
+            dist2: self.dist2[k],
+            ri: self.ri[k],
+            rj: self.rj[k],
+            mi: self.mi[k],
+            mj: self.mj[k],
+            vi: get3(&self.vi, k),
+            vj: get3(&self.vj, k),
+            wi: get3(&self.wi, k),
+            wj: get3(&self.wj, k),
+            si: self.si[k],
+            sj: self.sj[k],
+            xi: get3(&self.xi, k),
+            law: LawConstants {
+                e_star: self.e_star[k],
+                g_star: self.g_star[k],
+                damping: self.damping[k],
+                static_friction: self.static_friction[k],
+                rolling_friction: self.rolling_friction[k],
+                surface_energy: self.surface_energy[k],
+                factors: contact::PairFactors {
+                    sqrt_4_pi_gamma_over_e: self.sqrt_4_pi_gamma_over_e[k],
+                    sqrt_pi_gamma_e: self.sqrt_pi_gamma_e[k],
+                    sqrt_st_over_sn: self.sqrt_st_over_sn[k],
+                },
+            },
+        }
+    }
+}
+
+/// Which normal law a batch needs.
+const HERTZ: u8 = 0;
+const JKR: u8 = 1;
+const MIXED: u8 = 2;
+
+/// The law over a whole batch, branch-free (sliding and the slow cube root are flagged).
+#[inline(never)]
+fn evaluate<const MODE: u8>(input: &BatchIn, out: &mut BatchOut, n: usize, dt: f64) {
+    for k in 0..n.min(BATCH) {
+        let q = input.get(k);
+        let (g, arm_i, arm_j) = geometry(&q);
+        let hertz = || {
+            (
+                contact::hertz::contact_radius(g.r_star, g.overlap),
+                0.0,
+                true,
+            )
+        };
+        let cohesive = || {
+            let c = g.r_star * q.law.factors.sqrt_4_pi_gamma_over_e;
+            let (x, ok) = jkr::largest_root_fast(c, g.r_star * g.overlap);
+            (x * x, x, ok)
+        };
+        let (a, x, ok) = match MODE {
+            HERTZ => hertz(),
+            JKR => cohesive(),
+            _ => {
+                let (h, c) = (hertz(), cohesive());
+                if q.law.jkr() { c } else { h }
+            }
+        };
+        let s = contact::stick(&q.law, &g, a, x, q.xi, dt);
+        let (ti, tj) = torques(&q, &g.normal, &s.tangential, s.repulsive, arm_i, arm_j);
+        set3(&mut out.force, k, &(s.normal + s.tangential));
+        set3(&mut out.torque_i, k, &ti);
+        set3(&mut out.torque_j, k, &tj);
+        set3(&mut out.history, k, &s.history);
+        out.ratio[k] = g.overlap / q.ri.min(q.rj);
+        out.scalar[k] = s.slides | !ok;
+    }
+}
+
+impl PairKernel<'_> {
+    /// Rows `i0..i1`; the slices hold exactly those rows' pairs and particles. Returns the
+    /// worst overlap ratio and its pair (first pair on ties, 0 when none overlaps).
+    pub fn rows(
+        &self,
+        i0: usize,
+        i1: usize,
+        history: &mut [Vec3],
+        to_j: &mut [PairToJ],
+        force: &mut [Vec3],
+        torque: &mut [Vec3],
+    ) -> (f64, usize) {
+        if i1 - i0 > PAIR_GRAIN {
+            let mid = i0 + (i1 - i0) / 2;
+            let split = (self.row_start[mid] - self.row_start[i0]) as usize;
+            let (h0, h1) = history.split_at_mut(split);
+            let (o0, o1) = to_j.split_at_mut(split);
+            let (f0, f1) = force.split_at_mut(mid - i0);
+            let (t0, t1) = torque.split_at_mut(mid - i0);
+            let (a, b) = rayon::join(
+                || self.rows(i0, mid, h0, o0, f0, t0),
+                || self.rows(mid, i1, h1, o1, f1, t1),
+            );
+            return if b.0 > a.0 { b } else { a };
+        }
+        let mut out = Slices {
+            base: self.row_start[i0] as usize,
+            history,
+            to_j,
+            force,
+            torque,
+            worst: (0.0, usize::MAX),
+        };
+        let mut batch = Batch::new();
+        let hot = self.hot;
+        for i in i0..i1 {
+            let hi = &hot[i];
+            let (ri, mi) = (hi.r, hi.m);
+            out.force[i - i0] = self.gravity * mi;
+            out.torque[i - i0] = Vec3::zeros();
+            let mat_i = hi.material as usize;
+            for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
+                let hj = &hot[self.pair_j[k] as usize];
+                let kl = k - out.base;
+                let d = hi.x - hj.x;
+                let dist2 = d.norm_squared();
+                let rj = hj.r;
+                let reach = ri + rj + self.gap;
+                if dist2 >= reach * reach {
+                    out.history[kl] = Vec3::zeros();
+                    out.to_j[kl] = PairToJ::default();
+                    continue;
+                }
+                let law = self.laws[mat_i * self.n_mat + hj.material as usize];
+                let touch = ri + rj;
+                // Near or beyond touching (rare): decide exactly as the scalar law would
+                // whether the pair exerts a force at all.
+                if dist2 >= touch * touch * (1.0 - 1e-9) {
+                    let delta = ri + rj - dist2.sqrt();
+                    if contact::contact_radius(&law, delta, ri * rj / (ri + rj)).is_none() {
+                        out.history[kl] = Vec3::zeros();
+                        out.to_j[kl] = PairToJ::default();
+                        continue;
+                    }
+                }
+                let q = PairInput {
+                    d,
+                    dist2,
+                    ri,
+                    rj,
+                    mi,
+                    mj: hj.m,
+                    vi: hi.v,
+                    vj: hj.v,
+                    wi: hi.w,
+                    wj: hj.w,
+                    si: hi.s,
+                    sj: hj.s,
+                    xi: out.history[kl],
+                    law,
+                };
+                batch.push(kl, i - i0, &q);
+                if batch.n == BATCH {
+                    self.flush(&mut batch, &mut out);
+                }
+            }
+        }
+        self.flush(&mut batch, &mut out);
+        out.worst
+    }
+
+    /// Evaluates the batch and adds its contacts to their rows, in order.
+    fn flush(&self, b: &mut Batch, out: &mut Slices<'_>) {
+        let n = b.n;
+        if n == 0 {
+            return;
+        }
+        match (b.any_jkr, b.any_hertz) {
+            (true, false) => evaluate::<JKR>(&b.input, &mut b.out, n, self.dt),
+            (false, _) => evaluate::<HERTZ>(&b.input, &mut b.out, n, self.dt),
+            (true, true) => evaluate::<MIXED>(&b.input, &mut b.out, n, self.dt),
+        }
+        for k in 0..n {
+            let kl = b.pair[k] as usize;
+            let row = b.row[k] as usize;
+            let r = if b.out.scalar[k] {
+                pair_scalar(&b.input.get(k), self.dt)
+            } else {
+                Some(PairOutput {
+                    force: get3(&b.out.force, k),
+                    torque_i: get3(&b.out.torque_i, k),
+                    torque_j: get3(&b.out.torque_j, k),
+                    history: get3(&b.out.history, k),
+                })
+            };
+            match r {
+                Some(r) => {
+                    out.force[row] += r.force;
+                    out.torque[row] += r.torque_i;
+                    out.history[kl] = r.history;
+                    out.to_j[kl] = PairToJ {
+                        force: r.force,
+                        torque_j: r.torque_j,
+                    };
+                }
+                None => {
+                    out.history[kl] = Vec3::zeros();
+                    out.to_j[kl] = PairToJ::default();
+                }
+            }
+            let ratio = b.out.ratio[k];
+            if ratio > out.worst.0 {
+                out.worst = (ratio, out.base + kl);
+            }
+        }
+        b.n = 0;
+        b.any_jkr = false;
+        b.any_hertz = false;
+    }
+}
+
+/// A task's share of the outputs (local indices) and its worst overlap so far.
+struct Slices<'a> {
+    /// Global index of the first pair of the slices.
+    base: usize,
+    history: &'a mut [Vec3],
+    to_j: &'a mut [PairToJ],
+    force: &'a mut [Vec3],
+    torque: &'a mut [Vec3],
+    worst: (f64, usize),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::contact::{PairFactors, pair_force_with};
+    use crate::dem::material::PairConstants;
+    use rand::{Rng, SeedableRng};
+
+    fn law(gamma: f64) -> LawConstants {
+        let k = PairConstants {
+            e_star: 1.43e8,
+            g_star: 5.5e7,
+            damping: 0.5,
+            static_friction: 0.5,
+            rolling_friction: 0.07,
+            surface_energy: gamma,
+        };
+        LawConstants::new(&k, &PairFactors::new(&k))
+    }
+
+    /// Random pairs around touching: overlaps up to 2 % of a radius, some in the JKR gap,
+    /// springs from zero to past Coulomb's limit.
+    fn random_pairs(n: usize, seed: u64) -> Vec<PairInput> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut v = || Vec3::new(rng.random(), rng.random(), rng.random()) - Vec3::repeat(0.5);
+        let dirs: Vec<(Vec3, Vec3, Vec3, Vec3, Vec3)> =
+            (0..n).map(|_| (v(), v(), v(), v(), v())).collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + 1);
+        dirs.into_iter()
+            .enumerate()
+            .map(|(k, (d, vi, vj, wi, xi))| {
+                let (ri, rj) = (
+                    rng.random_range(3.8e-3..4.2e-3),
+                    rng.random_range(3.8e-3..4.2e-3),
+                );
+                let delta = rng.random_range(-2e-6..8e-5);
+                let n = d.normalize();
+                let q = PairInput {
+                    d: n * (ri + rj - delta),
+                    dist2: 0.0,
+                    ri,
+                    rj,
+                    mi: 2580.0 * 4.19 * ri.powi(3),
+                    mj: 2580.0 * 4.19 * rj.powi(3),
+                    vi: vi * 0.2,
+                    vj: vj * 0.2,
+                    wi: wi * 50.0,
+                    wj: -wi * 30.0,
+                    si: 1.0 / (wi * 50.0).norm(),
+                    sj: 1.0 / (wi * 30.0).norm(),
+                    xi: if k % 5 == 0 { Vec3::zeros() } else { xi * 1e-5 },
+                    law: law(if k % 3 == 0 { 0.0 } else { 2.79 }),
+                };
+                PairInput {
+                    dist2: q.d.norm_squared(),
+                    ..q
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn batch_gives_the_scalar_law_bit_for_bit() {
+        let dt = 1.4e-5;
+        let (mut vector, mut fallback) = (0, 0);
+        for (seed, mode) in [(1, MIXED), (2, JKR), (3, HERTZ)] {
+            let pairs: Vec<PairInput> = random_pairs(300, seed)
+                .into_iter()
+                .filter(|q| mode == MIXED || q.law.jkr() == (mode == JKR))
+                .filter(|q| {
+                    let (g, _, _) = geometry(q);
+                    contact::contact_radius(&q.law, g.overlap, g.r_star).is_some()
+                })
+                .collect();
+            for chunk in pairs.chunks(BATCH) {
+                let mut b = Batch::new();
+                for (k, q) in chunk.iter().enumerate() {
+                    b.push(k, 0, q);
+                }
+                match mode {
+                    JKR => evaluate::<JKR>(&b.input, &mut b.out, b.n, dt),
+                    HERTZ => evaluate::<HERTZ>(&b.input, &mut b.out, b.n, dt),
+                    _ => evaluate::<MIXED>(&b.input, &mut b.out, b.n, dt),
+                }
+                for (k, q) in chunk.iter().enumerate() {
+                    let r = pair_scalar(q, dt).expect("in range");
+                    if b.out.scalar[k] {
+                        fallback += 1;
+                        continue;
+                    }
+                    vector += 1;
+                    let bits = |v: Vec3| v.map(f64::to_bits);
+                    assert_eq!(
+                        bits(get3(&b.out.force, k)),
+                        bits(r.force),
+                        "force, pair {k}"
+                    );
+                    assert_eq!(bits(get3(&b.out.torque_i, k)), bits(r.torque_i));
+                    assert_eq!(bits(get3(&b.out.torque_j, k)), bits(r.torque_j));
+                    assert_eq!(bits(get3(&b.out.history, k)), bits(r.history));
+                }
+            }
+        }
+        // Both paths were exercised: sticking contacts in the batch, sliding ones scalar.
+        assert!(
+            vector > 200 && fallback > 20,
+            "{vector} batched, {fallback} scalar"
+        );
+    }
+
+    #[test]
+    fn scalar_law_is_the_contact_law() {
+        // The kernel's scalar path is pair_force_with plus the geometry and torques.
+        for q in random_pairs(100, 7) {
+            let (g, arm_i, _) = geometry(&q);
+            let k = PairConstants {
+                e_star: q.law.e_star,
+                g_star: q.law.g_star,
+                damping: q.law.damping,
+                static_friction: q.law.static_friction,
+                rolling_friction: q.law.rolling_friction,
+                surface_energy: q.law.surface_energy,
+            };
+            let mut xi = q.xi;
+            let reference = pair_force_with(&k, &q.law.factors, &g, &mut xi, 1e-5);
+            match (reference, pair_scalar(&q, 1e-5)) {
+                (None, None) => {}
+                (Some(c), Some(r)) => {
+                    assert_eq!(c.force, r.force);
+                    assert_eq!(xi, r.history);
+                    let rolling = rolling_torque_with_inverse_spin(
+                        k.rolling_friction,
+                        c.repulsive_normal,
+                        arm_i,
+                        &q.wi,
+                        q.si,
+                    );
+                    assert_eq!(r.torque_i, -g.normal.cross(&c.tangential) * arm_i + rolling);
+                }
+                _ => panic!("the two paths disagree on whether the pair is in range"),
+            }
+        }
+    }
+}
