@@ -1,19 +1,23 @@
 //! The pair kernel: the force of every neighbour-list pair, in batches that vectorise.
 //!
-//! Rows (the pairs (i, j > i) of particle i) are split recursively into disjoint slices, so
-//! tasks share nothing and need no atomics. Within a slice, the pairs in range are copied
+//! Rows (the pairs (i, j > i) of particle i) are taken in blocks of [`ROW_BLOCK`] rows, split
+//! recursively into disjoint slices, so tasks share nothing and need no atomics. A pair whose
+//! two particles lie in the same block adds its force to both at once; a pair that crosses
+//! blocks leaves the second particle's share for the gather. Within a slice, the pairs in range are copied
 //! into a [`Batch`] of up to [`BATCH`] contacts laid out as a structure of arrays; the contact
 //! law runs over the batch without branches, which the compiler turns into SIMD. Contacts
 //! that slide, or whose cube root needs the slow routine, are evaluated again one at a time by
-//! the scalar law. Every operation is the scalar law's, in the same order, and each particle's
-//! force is summed in the same order (gravity, then its pairs in list order): batching
-//! changes no bit of the result.
+//! the scalar law. Every operation is the scalar law's, in the same order: batching changes
+//! no bit of a contact's force. Each particle's force is summed in a fixed order (gravity,
+//! then its block's pairs in list order, then the block-crossing shares), which depends on the
+//! particle count only, never on the thread count.
 
 use crate::dem::contact::{
     self, ContactGeometry, LawConstants, jkr,
     rolling::{inverse_spin, rolling_torque_with_inverse_spin},
 };
 use crate::dem::mesh::Vec3;
+use crate::dem::neighbor::ROW_BLOCK;
 
 /// What the pair kernel leaves for the second particle of a pair (the first one sums its
 /// row directly).
@@ -57,9 +61,6 @@ impl Hot {
         }
     }
 }
-
-/// Rows per task in the recursive split.
-const PAIR_GRAIN: usize = 256;
 
 /// Contacts evaluated together (the batch's arrays stay in L1).
 pub(crate) const BATCH: usize = 64;
@@ -229,6 +230,8 @@ pub(crate) struct Batch {
     pair: [u32; BATCH],
     /// Row (first particle), local to the task's slices.
     row: [u32; BATCH],
+    /// Second particle, local to the task's slices (beyond them when ≥ their length).
+    second: [u32; BATCH],
     any_jkr: bool,
     any_hertz: bool,
     input: BatchIn,
@@ -244,6 +247,7 @@ impl Batch {
             n: 0,
             pair: [0; BATCH],
             row: [0; BATCH],
+            second: [0; BATCH],
             any_jkr: false,
             any_hertz: false,
             input: BatchIn {
@@ -281,10 +285,11 @@ impl Batch {
         }
     }
 
-    fn push(&mut self, pair: usize, row: usize, q: &PairInput) {
+    fn push(&mut self, pair: usize, row: usize, second: usize, q: &PairInput) {
         let k = self.n;
         self.pair[k] = pair as u32;
         self.row[k] = row as u32;
+        self.second[k] = second as u32;
         self.any_jkr |= q.law.jkr();
         self.any_hertz |= !q.law.jkr();
         let b = &mut self.input;
@@ -403,8 +408,9 @@ impl PairKernel<'_> {
         force: &mut [Vec3],
         torque: &mut [Vec3],
     ) -> (f64, usize) {
-        if i1 - i0 > PAIR_GRAIN {
-            let mid = i0 + (i1 - i0) / 2;
+        if i1 - i0 > ROW_BLOCK {
+            // Split on a block boundary: a task is a whole number of blocks.
+            let mid = i0 + (i1 - i0).div_ceil(ROW_BLOCK) / 2 * ROW_BLOCK;
             let split = (self.row_start[mid] - self.row_start[i0]) as usize;
             let (h0, h1) = history.split_at_mut(split);
             let (o0, o1) = to_j.split_at_mut(split);
@@ -427,10 +433,12 @@ impl PairKernel<'_> {
         let mut batch = Batch::new();
         let hot = self.hot;
         for i in i0..i1 {
+            out.force[i - i0] = self.gravity * hot[i].m;
+            out.torque[i - i0] = Vec3::zeros();
+        }
+        for i in i0..i1 {
             let hi = &hot[i];
             let (ri, mi) = (hi.r, hi.m);
-            out.force[i - i0] = self.gravity * mi;
-            out.torque[i - i0] = Vec3::zeros();
             let mat_i = hi.material as usize;
             for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
                 let hj = &hot[self.pair_j[k] as usize];
@@ -439,9 +447,9 @@ impl PairKernel<'_> {
                 let dist2 = d.norm_squared();
                 let rj = hj.r;
                 let reach = ri + rj + self.gap;
+                let crosses = self.pair_j[k] as usize >= i1;
                 if dist2 >= reach * reach {
-                    out.history[kl] = Vec3::zeros();
-                    out.to_j[kl] = PairToJ::default();
+                    out.forget(kl, crosses);
                     continue;
                 }
                 let law = self.laws[mat_i * self.n_mat + hj.material as usize];
@@ -451,8 +459,7 @@ impl PairKernel<'_> {
                 if dist2 >= touch * touch * (1.0 - 1e-9) {
                     let delta = ri + rj - dist2.sqrt();
                     if contact::contact_radius(&law, delta, ri * rj / (ri + rj)).is_none() {
-                        out.history[kl] = Vec3::zeros();
-                        out.to_j[kl] = PairToJ::default();
+                        out.forget(kl, crosses);
                         continue;
                     }
                 }
@@ -472,7 +479,7 @@ impl PairKernel<'_> {
                     xi: out.history[kl],
                     law,
                 };
-                batch.push(kl, i - i0, &q);
+                batch.push(kl, i - i0, self.pair_j[k] as usize - i0, &q);
                 if batch.n == BATCH {
                     self.flush(&mut batch, &mut out);
                 }
@@ -511,15 +518,19 @@ impl PairKernel<'_> {
                     out.force[row] += r.force;
                     out.torque[row] += r.torque_i;
                     out.history[kl] = r.history;
-                    out.to_j[kl] = PairToJ {
-                        force: r.force,
-                        torque_j: r.torque_j,
-                    };
+                    let j = b.second[k] as usize;
+                    if j < out.force.len() {
+                        // Same block: the second particle's share is added here.
+                        out.force[j] -= r.force;
+                        out.torque[j] += r.torque_j;
+                    } else {
+                        out.to_j[kl] = PairToJ {
+                            force: r.force,
+                            torque_j: r.torque_j,
+                        };
+                    }
                 }
-                None => {
-                    out.history[kl] = Vec3::zeros();
-                    out.to_j[kl] = PairToJ::default();
-                }
+                None => out.forget(kl, b.second[k] as usize >= out.force.len()),
             }
             let ratio = b.out.ratio[k];
             if ratio > out.worst.0 {
@@ -529,6 +540,21 @@ impl PairKernel<'_> {
         b.n = 0;
         b.any_jkr = false;
         b.any_hertz = false;
+    }
+}
+
+impl Slices<'_> {
+    /// A pair without force: its spring is forgotten, and a block-crossing pair leaves a
+    /// zero share for the gather (in-block pairs are never gathered, so are not written).
+    #[inline(always)]
+    fn forget(&mut self, kl: usize, crosses: bool) {
+        // Most are zero already: leaving them unwritten saves the cache line's write-back.
+        if self.history[kl] != Vec3::zeros() {
+            self.history[kl] = Vec3::zeros();
+        }
+        if crosses {
+            self.to_j[kl] = PairToJ::default();
+        }
     }
 }
 
@@ -619,7 +645,7 @@ mod tests {
             for chunk in pairs.chunks(BATCH) {
                 let mut b = Batch::new();
                 for (k, q) in chunk.iter().enumerate() {
-                    b.push(k, 0, q);
+                    b.push(k, 0, 1 << 20, q);
                 }
                 match mode {
                     JKR => evaluate::<JKR>(&b.input, &mut b.out, b.n, dt),

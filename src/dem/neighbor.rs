@@ -6,6 +6,18 @@ use crate::dem::particles::Particles;
 use crate::dem::surface::MovingMesh;
 use rayon::prelude::*;
 
+/// The pair kernel takes rows in blocks of this many particles. A pair whose second
+/// particle lies in the first one's block is added to both particles there and then; only
+/// pairs that cross a block boundary go through the reverse list ([`NeighborList::cross_reverse`]).
+/// Blocks depend on the particle count only, so sums do not depend on the thread count.
+pub const ROW_BLOCK: usize = 2048;
+
+/// One past the last row of the block that holds row `i` (of `n`).
+#[inline]
+pub fn block_end(i: usize, n: usize) -> usize {
+    ((i / ROW_BLOCK + 1) * ROW_BLOCK).min(n)
+}
+
 /// A triangle of one mesh, as a neighbour-list candidate.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
@@ -29,8 +41,16 @@ pub struct NeighborList {
     pub pair_j: Vec<u32>,
     /// Tangential displacement of each pair, m.
     pub history: Vec<Vec3>,
+    /// Unused since the kernel adds in-block pairs directly (kept empty so the checkpoint
+    /// layout is unchanged).
     rev_start: Vec<u32>,
     rev_pair: Vec<u32>,
+    /// Pairs by second particle, only those crossing a [`ROW_BLOCK`] boundary (derived
+    /// from the pairs, so not stored: rebuilt after a load).
+    #[serde(skip)]
+    cross_start: Vec<u32>,
+    #[serde(skip)]
+    cross_pair: Vec<u32>,
     tri_start: Vec<u32>,
     tri_candidates: Vec<TriangleRef>,
     reference_position: Vec<Vec3>,
@@ -89,10 +109,38 @@ impl NeighborList {
         (&self.row_start, &self.pair_j, &mut self.history)
     }
 
-    /// Pair indices whose second particle is `i`.
+    /// Pair indices whose second particle is `i` and whose first particle lies in another
+    /// row block (see [`ROW_BLOCK`]), in pair order. Valid after [`NeighborList::ensure_cross`].
     #[inline]
-    pub fn reverse(&self, i: usize) -> &[u32] {
-        &self.rev_pair[self.rev_start[i] as usize..self.rev_start[i + 1] as usize]
+    pub fn cross_reverse(&self, i: usize) -> &[u32] {
+        &self.cross_pair[self.cross_start[i] as usize..self.cross_start[i + 1] as usize]
+    }
+
+    /// Builds the block-crossing reverse list if it is missing (after a load or a build).
+    pub fn ensure_cross(&mut self, n: usize) {
+        if self.cross_start.len() == n + 1 {
+            return;
+        }
+        let (i, j) = (&self.pair_i, &self.pair_j);
+        let keys: Vec<usize> = (0..j.len())
+            .filter(|&k| j[k] as usize >= block_end(i[k] as usize, n))
+            .collect();
+        let mut start = vec![0u32; n + 1];
+        for &k in &keys {
+            start[j[k] as usize + 1] += 1;
+        }
+        for c in 0..n {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut pairs = vec![0u32; keys.len()];
+        for &k in &keys {
+            let jj = j[k] as usize;
+            pairs[fill[jj] as usize] = k as u32;
+            fill[jj] += 1;
+        }
+        self.cross_start = start;
+        self.cross_pair = pairs;
     }
 
     /// Triangle candidates of particle `i`, sorted by mesh then triangle.
@@ -247,9 +295,6 @@ impl NeighborList {
                 }
             });
 
-        let j_of: Vec<usize> = pair_j.iter().map(|&j| j as usize).collect();
-        let (rev_start, rev_pair) = counting_sort(&j_of, n);
-
         // Triangles binned into every cell their box (grown by the largest contact range)
         // touches; a particle then only looks in its own cell.
         let reach = r_max + skin;
@@ -319,8 +364,9 @@ impl NeighborList {
         self.spare_pair_i = std::mem::replace(&mut self.pair_i, pair_i);
         self.spare_pair_j = std::mem::replace(&mut self.pair_j, pair_j);
         self.spare_history = std::mem::replace(&mut self.history, history);
-        self.rev_start = rev_start;
-        self.rev_pair = rev_pair;
+        self.rev_start = Vec::new();
+        self.rev_pair = Vec::new();
+        self.cross_start.clear();
         self.tri_start = tri_start;
         self.tri_candidates = tri_candidates;
         self.reference_position.clear();

@@ -213,10 +213,10 @@ impl Simulation {
         Ok(())
     }
 
-    /// Stores the particles in the order of a grid of cells one particle diameter wide
-    /// (z, then y, then x), so that neighbours sit close in memory; ids are kept. Like
-    /// [`Simulation::retain_particles`] it resets contact histories: call it on a new system,
-    /// before any index is kept elsewhere.
+    /// Stores the particles along a Morton (Z-order) curve through cells one particle
+    /// diameter wide, so that neighbours in space sit close in memory in all three directions;
+    /// ids are kept. Like [`Simulation::retain_particles`] it resets contact histories: call
+    /// it on a new system, before any index is kept elsewhere.
     pub fn sort_spatially(&mut self) {
         let p = &self.particles;
         if p.is_empty() {
@@ -229,7 +229,7 @@ impl Simulation {
             .fold(Vec3::repeat(f64::INFINITY), |a, x| a.inf(x));
         let key = |x: &Vec3| {
             let c = (x - lo) / cell;
-            (c.z as u64, c.y as u64, c.x as u64)
+            morton(c.x as u64, c.y as u64, c.z as u64)
         };
         let mut order: Vec<usize> = (0..p.len()).collect();
         order.sort_by_key(|&k| key(&p.position[k]));
@@ -493,6 +493,7 @@ impl Simulation {
                 });
         }
         let nl = &mut self.neighbors;
+        nl.ensure_cross(p.len());
         scratch.to_j.resize(nl.pair_count(), PairToJ::default());
 
         // 1. Pair kernel, row by row: each row sums its first particle's force and torque in
@@ -567,7 +568,7 @@ impl Simulation {
             .enumerate()
             .with_min_len(512)
             .map(|(i, (((((f, t), v), w), slots), count))| {
-                let (mut force, mut torque) = add_second_shares(*f, *t, nl.reverse(i), to_j);
+                let (mut force, mut torque) = add_second_shares(*f, *t, nl.cross_reverse(i), to_j);
                 let worst = boundary_contacts(
                     i,
                     p,
@@ -660,6 +661,19 @@ impl Simulation {
     pub fn load_checkpoint(path: &std::path::Path) -> Result<Self> {
         crate::dem::checkpoint::load(path)
     }
+}
+
+/// Interleaves the low 21 bits of three cell coordinates (Morton order).
+fn morton(x: u64, y: u64, z: u64) -> u64 {
+    fn spread(v: u64) -> u64 {
+        let mut v = v & 0x1f_ffff;
+        v = (v | v << 32) & 0x1f_0000_0000_ffff;
+        v = (v | v << 16) & 0x1f_0000_ff00_00ff;
+        v = (v | v << 8) & 0x100f_00f0_0f00_f00f;
+        v = (v | v << 4) & 0x10c3_0c30_c30c_30c3;
+        (v | v << 2) & 0x1249_2492_4924_9249
+    }
+    spread(x) | spread(y) << 1 | spread(z) << 2
 }
 
 /// Adds the shares a particle receives as the second of its pairs, in pair order. Kept out

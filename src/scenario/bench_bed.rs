@@ -205,6 +205,8 @@ pub fn add_plate(sim: &mut Simulation, steel: usize) -> Result<()> {
         })
         .collect();
     sim.retain_particles(&keep)?;
+    // As in a tool pass: a prescribed tool can jam soil against itself.
+    sim.config.max_overlap_fraction = crate::scenario::soil_bin::tool_pass::TOOL_PASS_OVERLAP_LIMIT;
     let plate = TriMesh::cuboid(lo, hi);
     sim.add_mesh(MovingMesh::new(
         "plate",

@@ -286,6 +286,9 @@ pub fn prepare_bed(
         .map(|i| p.position[i].z - p.radius[i] <= surface)
         .collect();
     sim.retain_particles(&keep)?;
+    // The trim reset the contact histories anyway: store the bed in space order, so that
+    // every pass through it finds neighbours close in memory (layers were placed at random).
+    sim.sort_spatially();
     let surface = median_column_top(&sim, 4.0 * r);
     let shift = Vec3::new(0.0, 0.0, -surface);
     for p in &mut sim.particles.position {
