@@ -432,9 +432,14 @@ impl PairKernel<'_> {
         };
         let mut batch = Batch::new();
         let hot = self.hot;
-        for i in i0..i1 {
-            out.force[i - i0] = self.gravity * hot[i].m;
-            out.torque[i - i0] = Vec3::zeros();
+        for ((f, t), h) in out
+            .force
+            .iter_mut()
+            .zip(out.torque.iter_mut())
+            .zip(&hot[i0..i1])
+        {
+            *f = self.gravity * h.m;
+            *t = Vec3::zeros();
         }
         for i in i0..i1 {
             let hi = &hot[i];
