@@ -16,6 +16,7 @@ use crate::dem::contact::{
     self, ContactGeometry, LawConstants, jkr,
     rolling::{inverse_spin, rolling_torque_with_inverse_spin},
 };
+use crate::dem::material::PairConstants;
 use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::ROW_BLOCK;
 
@@ -142,7 +143,7 @@ fn torques(
     arm_j: f64,
 ) -> (Vec3, Vec3) {
     let tq = n.cross(tangential);
-    let mu_r = q.law.rolling_friction;
+    let mu_r = q.law.pair.rolling_friction;
     (
         -tq * arm_i + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_i, &q.wi, q.si),
         -tq * arm_j + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_j, &q.wj, q.sj),
@@ -306,16 +307,16 @@ impl Batch {
         b.si[k] = q.si;
         b.sj[k] = q.sj;
         set3(&mut b.xi, k, &q.xi);
-        let l = &q.law;
+        let (l, f) = (&q.law.pair, &q.law.factors);
         b.e_star[k] = l.e_star;
         b.g_star[k] = l.g_star;
         b.damping[k] = l.damping;
         b.static_friction[k] = l.static_friction;
         b.rolling_friction[k] = l.rolling_friction;
         b.surface_energy[k] = l.surface_energy;
-        b.sqrt_4_pi_gamma_over_e[k] = l.factors.sqrt_4_pi_gamma_over_e;
-        b.sqrt_pi_gamma_e[k] = l.factors.sqrt_pi_gamma_e;
-        b.sqrt_st_over_sn[k] = l.factors.sqrt_st_over_sn;
+        b.sqrt_4_pi_gamma_over_e[k] = f.sqrt_4_pi_gamma_over_e;
+        b.sqrt_pi_gamma_e[k] = f.sqrt_pi_gamma_e;
+        b.sqrt_st_over_sn[k] = f.sqrt_st_over_sn;
         self.n += 1;
     }
 }
@@ -338,12 +339,14 @@ impl BatchIn {
             sj: self.sj[k],
             xi: get3(&self.xi, k),
             law: LawConstants {
-                e_star: self.e_star[k],
-                g_star: self.g_star[k],
-                damping: self.damping[k],
-                static_friction: self.static_friction[k],
-                rolling_friction: self.rolling_friction[k],
-                surface_energy: self.surface_energy[k],
+                pair: PairConstants {
+                    e_star: self.e_star[k],
+                    g_star: self.g_star[k],
+                    damping: self.damping[k],
+                    static_friction: self.static_friction[k],
+                    rolling_friction: self.rolling_friction[k],
+                    surface_energy: self.surface_energy[k],
+                },
                 factors: contact::PairFactors {
                     sqrt_4_pi_gamma_over_e: self.sqrt_4_pi_gamma_over_e[k],
                     sqrt_pi_gamma_e: self.sqrt_pi_gamma_e[k],
@@ -578,7 +581,6 @@ struct Slices<'a> {
 mod tests {
     use super::*;
     use crate::dem::contact::{PairFactors, pair_force_with};
-    use crate::dem::material::PairConstants;
     use rand::{Rng, SeedableRng};
 
     fn law(gamma: f64) -> LawConstants {
@@ -688,14 +690,7 @@ mod tests {
         // The kernel's scalar path is pair_force_with plus the geometry and torques.
         for q in random_pairs(100, 7) {
             let (g, arm_i, _) = geometry(&q);
-            let k = PairConstants {
-                e_star: q.law.e_star,
-                g_star: q.law.g_star,
-                damping: q.law.damping,
-                static_friction: q.law.static_friction,
-                rolling_friction: q.law.rolling_friction,
-                surface_energy: q.law.surface_energy,
-            };
+            let k = q.law.pair;
             let mut xi = q.xi;
             let reference = pair_force_with(&k, &q.law.factors, &g, &mut xi, 1e-5);
             match (reference, pair_scalar(&q, 1e-5)) {

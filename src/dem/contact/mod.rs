@@ -60,22 +60,12 @@ impl PairFactors {
     }
 }
 
-/// Everything a contact law needs of a material pair, in the form the force loop uses
-/// (the constants and their radius-independent square roots).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// Everything a contact law needs of a material pair: its constants and their
+/// radius-independent square roots (the form the force loop uses).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LawConstants {
-    /// Effective Young's modulus E*, Pa.
-    pub e_star: f64,
-    /// Effective shear modulus G*, Pa.
-    pub g_star: f64,
-    /// Damping factor (see [`PairConstants::damping`]).
-    pub damping: f64,
-    /// Coulomb friction μ_s.
-    pub static_friction: f64,
-    /// Rolling friction μ_r.
-    pub rolling_friction: f64,
-    /// Surface energy γ, J/m² (JKR when > 0).
-    pub surface_energy: f64,
+    /// The pair's constants.
+    pub pair: PairConstants,
     /// See [`PairFactors`].
     pub factors: PairFactors,
 }
@@ -85,12 +75,7 @@ impl LawConstants {
     #[inline]
     pub fn new(k: &PairConstants, f: &PairFactors) -> Self {
         LawConstants {
-            e_star: k.e_star,
-            g_star: k.g_star,
-            damping: k.damping,
-            static_friction: k.static_friction,
-            rolling_friction: k.rolling_friction,
-            surface_energy: k.surface_energy,
+            pair: *k,
             factors: *f,
         }
     }
@@ -98,7 +83,7 @@ impl LawConstants {
     /// True when the pair is cohesive (JKR).
     #[inline(always)]
     pub fn jkr(&self) -> bool {
-        self.surface_energy > 0.0
+        self.pair.surface_energy > 0.0
     }
 }
 
@@ -134,7 +119,7 @@ pub fn contact_radius(lc: &LawConstants, delta: f64, r_star: f64) -> Option<(f64
             delta,
             r_star,
             lc.factors.sqrt_4_pi_gamma_over_e,
-            || jkr::cutoff_overlap(lc.e_star, r_star, lc.surface_energy),
+            || jkr::cutoff_overlap(lc.pair.e_star, r_star, lc.pair.surface_energy),
         )?;
         Some((x * x, x))
     } else {
@@ -152,7 +137,7 @@ pub fn contact_radius(lc: &LawConstants, delta: f64, r_star: f64) -> Option<(f64
 #[inline(always)]
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn stick(lc: &LawConstants, g: &ContactGeometry, a: f64, x: f64, xi: Vec3, dt: f64) -> Stick {
-    let repulsive = hertz::elastic_force(lc.e_star, g.r_star, a);
+    let repulsive = hertz::elastic_force(lc.pair.e_star, g.r_star, a);
     let elastic = if lc.jkr() {
         -4.0 * lc.factors.sqrt_pi_gamma_e * a * x + repulsive
     } else {
@@ -162,16 +147,16 @@ pub fn stick(lc: &LawConstants, g: &ContactGeometry, a: f64, x: f64, xi: Vec3, d
     let v = g.relative_velocity;
     let v_n = v.dot(&n);
     let v_t = v - n * v_n;
-    let s_n = hertz::normal_stiffness(lc.e_star, a);
-    let s_t = hertz::tangential_stiffness(lc.g_star, a);
+    let s_n = hertz::normal_stiffness(lc.pair.e_star, a);
+    let s_t = hertz::tangential_stiffness(lc.pair.g_star, a);
     // No clipping of the damped normal force at zero: Chung & Ooi test 3 needs the small
     // negative tail at the end of contact to return e_out = e_in.
-    let c_n = hertz::damping_coefficient(lc.damping, s_n, g.m_star);
+    let c_n = hertz::damping_coefficient(lc.pair.damping, s_n, g.m_star);
     let f_n = elastic - c_n * v_n;
     // S_t/S_n = 4G*/E* for every contact of the pair: one square root instead of two.
     let c_t = c_n * lc.factors.sqrt_st_over_sn;
     let (history, spring, tangential) = mindlin::stick(xi, &n, &v_t, dt, s_t, c_t);
-    let limit = (lc.static_friction * repulsive).max(0.0);
+    let limit = (lc.pair.static_friction * repulsive).max(0.0);
     Stick {
         normal: n * f_n,
         tangential,
