@@ -2,8 +2,9 @@
 //!
 //! Velocity Verlet: half kick → drift (+ mesh motion) → neighbour check → pair forces →
 //! per-particle gather with wall/mesh contacts → half kick → boundary force records.
-//! Pair forces are written per pair and gathered per particle in a fixed order, so the
-//! parallel loops need no atomics and results do not depend on the thread count.
+//! The pair kernel (`kernel.rs`) adds in-block pairs to both particles and leaves a share per
+//! block-crossing pair, gathered per particle in a fixed order, so the parallel loops need no
+//! atomics and results do not depend on the thread count.
 
 use crate::dem::contact::{
     self, ContactGeometry, LawConstants, PairFactors, rolling::rolling_torque,
@@ -676,8 +677,9 @@ fn morton(x: u64, y: u64, z: u64) -> u64 {
     spread(x) | spread(y) << 1 | spread(z) << 2
 }
 
-/// Adds the shares a particle receives as the second of its pairs, in pair order. Kept out
-/// of line so the sums stay in registers (inlined into the gather they were spilled).
+/// Adds the shares a particle receives as the second of its block-crossing pairs, in pair
+/// order. Kept out of line so the sums stay in registers (inlined into the gather they were
+/// spilled).
 #[inline(never)]
 fn add_second_shares(
     mut force: Vec3,
