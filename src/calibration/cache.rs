@@ -223,6 +223,25 @@ mod tests {
     }
 
     #[test]
+    fn floats_survive_json_bit_for_bit() {
+        // Caches here (runs, tool passes, search points) are matched by the exact bits of the
+        // parameters read back from JSON; serde_json's default float parser is off by an ulp for
+        // about one value in eight, so the crate enables its `float_roundtrip` feature.
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        for _ in 0..20_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = 2.5 + (x >> 11) as f64 / (1u64 << 53) as f64 * 20.0;
+            let text = serde_json::to_string(&v).unwrap();
+            let back: f64 = serde_json::from_str(&text).unwrap();
+            assert_eq!(back.to_bits(), v.to_bits(), "{v:e} came back as {back:e}");
+            let value: serde_json::Value = serde_json::from_str(&text).unwrap();
+            assert_eq!(value.as_f64().unwrap().to_bits(), v.to_bits());
+        }
+    }
+
+    #[test]
     fn key_ignores_provenance_but_not_parameters_or_seed() {
         let m = table1();
         let k = RunKey::new(&m, 0, "s".into(), 3).unwrap();
