@@ -122,23 +122,12 @@ impl NeighborList {
             return;
         }
         let (i, j) = (&self.pair_i, &self.pair_j);
-        let keys: Vec<usize> = (0..j.len())
-            .filter(|&k| j[k] as usize >= block_end(i[k] as usize, n))
+        let crossing: Vec<u32> = (0..j.len() as u32)
+            .filter(|&k| j[k as usize] as usize >= block_end(i[k as usize] as usize, n))
             .collect();
-        let mut start = vec![0u32; n + 1];
-        for &k in &keys {
-            start[j[k] as usize + 1] += 1;
-        }
-        for c in 0..n {
-            start[c + 1] += start[c];
-        }
-        let mut fill = start.clone();
-        let mut pairs = vec![0u32; keys.len()];
-        for &k in &keys {
-            let jj = j[k] as usize;
-            pairs[fill[jj] as usize] = k as u32;
-            fill[jj] += 1;
-        }
+        let second: Vec<usize> = crossing.iter().map(|&k| j[k as usize] as usize).collect();
+        let (start, order) = counting_sort(&second, n);
+        let pairs = order.iter().map(|&c| crossing[c as usize]).collect();
         self.cross_start = start;
         self.cross_pair = pairs;
     }

@@ -207,11 +207,18 @@ impl Simulation {
             });
         }
         self.particles.retain(keep);
-        self.slot_count = vec![0; self.particles.len()];
-        self.slots = vec![[EMPTY; WALL_SLOTS]; self.particles.len()];
+        self.forget_contacts();
+        Ok(())
+    }
+
+    /// After particles were removed or reordered: every contact history (pairs, walls) goes,
+    /// and forces are recomputed at the next step.
+    fn forget_contacts(&mut self) {
+        let n = self.particles.len();
+        self.slot_count = vec![0; n];
+        self.slots = vec![[EMPTY; WALL_SLOTS]; n];
         self.neighbors.clear();
         self.forces_valid = false;
-        Ok(())
     }
 
     /// Stores the particles along a Morton (Z-order) curve through cells one particle
@@ -235,11 +242,7 @@ impl Simulation {
         let mut order: Vec<usize> = (0..p.len()).collect();
         order.sort_by_key(|&k| key(&p.position[k]));
         self.particles.permute(&order);
-        let n = self.particles.len();
-        self.slot_count = vec![0; n];
-        self.slots = vec![[EMPTY; WALL_SLOTS]; n];
-        self.neighbors.clear();
-        self.forces_valid = false;
+        self.forget_contacts();
     }
 
     /// Adds a plane wall; returns its index.
