@@ -66,6 +66,9 @@ impl Hot {
 /// Contacts evaluated together (the batch's arrays stay in L1).
 pub(crate) const BATCH: usize = 64;
 
+/// Pairs of a row range-tested together.
+const ROW_CHUNK: usize = 32;
+
 /// Inputs of the pair kernel, shared by every task.
 pub(crate) struct PairKernel<'a> {
     /// The particles, packed.
@@ -233,6 +236,8 @@ pub(crate) struct Batch {
     row: [u32; BATCH],
     /// Second particle, local to the task's slices (beyond them when ≥ their length).
     second: [u32; BATCH],
+    /// Index of the contact's law constants in the kernel's table.
+    law: [u32; BATCH],
     any_jkr: bool,
     any_hertz: bool,
     input: BatchIn,
@@ -249,6 +254,7 @@ impl Batch {
             pair: [0; BATCH],
             row: [0; BATCH],
             second: [0; BATCH],
+            law: [0; BATCH],
             any_jkr: false,
             any_hertz: false,
             input: BatchIn {
@@ -286,11 +292,13 @@ impl Batch {
         }
     }
 
-    fn push(&mut self, pair: usize, row: usize, second: usize, q: &PairInput) {
+    /// Adds a contact whose law is `laws[law]` (`q.law` is not copied: see [`Batch::evaluate`]).
+    fn push(&mut self, pair: usize, row: usize, second: usize, law: usize, q: &PairInput) {
         let k = self.n;
         self.pair[k] = pair as u32;
         self.row[k] = row as u32;
         self.second[k] = second as u32;
+        self.law[k] = law as u32;
         self.any_jkr |= q.law.jkr();
         self.any_hertz |= !q.law.jkr();
         let b = &mut self.input;
@@ -307,23 +315,50 @@ impl Batch {
         b.si[k] = q.si;
         b.sj[k] = q.sj;
         set3(&mut b.xi, k, &q.xi);
-        let (l, f) = (&q.law.pair, &q.law.factors);
-        b.e_star[k] = l.e_star;
-        b.g_star[k] = l.g_star;
-        b.damping[k] = l.damping;
-        b.static_friction[k] = l.static_friction;
-        b.rolling_friction[k] = l.rolling_friction;
-        b.surface_energy[k] = l.surface_energy;
-        b.sqrt_4_pi_gamma_over_e[k] = f.sqrt_4_pi_gamma_over_e;
-        b.sqrt_pi_gamma_e[k] = f.sqrt_pi_gamma_e;
-        b.sqrt_st_over_sn[k] = f.sqrt_st_over_sn;
         self.n += 1;
+    }
+
+    /// Runs the law over the batch. A batch whose contacts share one law (the usual case:
+    /// neighbours are mostly of one layer) reads it as a constant; otherwise the constants
+    /// are first laid out per contact.
+    fn evaluate(&mut self, laws: &[LawConstants], dt: f64) {
+        let n = self.n;
+        let first = self.law[0];
+        if self.law[..n].iter().all(|&l| l == first) {
+            let law = &laws[first as usize];
+            match (self.any_jkr, self.any_hertz) {
+                (true, false) => evaluate::<JKR, true>(&self.input, law, &mut self.out, n, dt),
+                (false, _) => evaluate::<HERTZ, true>(&self.input, law, &mut self.out, n, dt),
+                (true, true) => evaluate::<MIXED, true>(&self.input, law, &mut self.out, n, dt),
+            }
+            return;
+        }
+        let b = &mut self.input;
+        for (k, &l) in self.law[..n].iter().enumerate() {
+            let (l, f) = (&laws[l as usize].pair, &laws[l as usize].factors);
+            b.e_star[k] = l.e_star;
+            b.g_star[k] = l.g_star;
+            b.damping[k] = l.damping;
+            b.static_friction[k] = l.static_friction;
+            b.rolling_friction[k] = l.rolling_friction;
+            b.surface_energy[k] = l.surface_energy;
+            b.sqrt_4_pi_gamma_over_e[k] = f.sqrt_4_pi_gamma_over_e;
+            b.sqrt_pi_gamma_e[k] = f.sqrt_pi_gamma_e;
+            b.sqrt_st_over_sn[k] = f.sqrt_st_over_sn;
+        }
+        let law = &laws[first as usize];
+        match (self.any_jkr, self.any_hertz) {
+            (true, false) => evaluate::<JKR, false>(&self.input, law, &mut self.out, n, dt),
+            (false, _) => evaluate::<HERTZ, false>(&self.input, law, &mut self.out, n, dt),
+            (true, true) => evaluate::<MIXED, false>(&self.input, law, &mut self.out, n, dt),
+        }
     }
 }
 
 impl BatchIn {
+    /// Contact `k` with the law `law`.
     #[inline(always)]
-    fn get(&self, k: usize) -> PairInput {
+    fn get_with(&self, k: usize, law: LawConstants) -> PairInput {
         PairInput {
             d: get3(&self.d, k),
             dist2: self.dist2[k],
@@ -338,20 +373,26 @@ impl BatchIn {
             si: self.si[k],
             sj: self.sj[k],
             xi: get3(&self.xi, k),
-            law: LawConstants {
-                pair: PairConstants {
-                    e_star: self.e_star[k],
-                    g_star: self.g_star[k],
-                    damping: self.damping[k],
-                    static_friction: self.static_friction[k],
-                    rolling_friction: self.rolling_friction[k],
-                    surface_energy: self.surface_energy[k],
-                },
-                factors: contact::PairFactors {
-                    sqrt_4_pi_gamma_over_e: self.sqrt_4_pi_gamma_over_e[k],
-                    sqrt_pi_gamma_e: self.sqrt_pi_gamma_e[k],
-                    sqrt_st_over_sn: self.sqrt_st_over_sn[k],
-                },
+            law,
+        }
+    }
+
+    /// The law constants of contact `k`, from the per-contact columns.
+    #[inline(always)]
+    fn law(&self, k: usize) -> LawConstants {
+        LawConstants {
+            pair: PairConstants {
+                e_star: self.e_star[k],
+                g_star: self.g_star[k],
+                damping: self.damping[k],
+                static_friction: self.static_friction[k],
+                rolling_friction: self.rolling_friction[k],
+                surface_energy: self.surface_energy[k],
+            },
+            factors: contact::PairFactors {
+                sqrt_4_pi_gamma_over_e: self.sqrt_4_pi_gamma_over_e[k],
+                sqrt_pi_gamma_e: self.sqrt_pi_gamma_e[k],
+                sqrt_st_over_sn: self.sqrt_st_over_sn[k],
             },
         }
     }
@@ -363,10 +404,17 @@ const JKR: u8 = 1;
 const MIXED: u8 = 2;
 
 /// The law over a whole batch, branch-free (sliding and the slow cube root are flagged).
+/// `UNIFORM`: every contact's law is `law`; otherwise each reads its own from the columns.
 #[inline(never)]
-fn evaluate<const MODE: u8>(input: &BatchIn, out: &mut BatchOut, n: usize, dt: f64) {
+fn evaluate<const MODE: u8, const UNIFORM: bool>(
+    input: &BatchIn,
+    law: &LawConstants,
+    out: &mut BatchOut,
+    n: usize,
+    dt: f64,
+) {
     for k in 0..n.min(BATCH) {
-        let q = input.get(k);
+        let q = input.get_with(k, if UNIFORM { *law } else { input.law(k) });
         let (g, arm_i, arm_j) = geometry(&q);
         let hertz = || {
             (
@@ -447,49 +495,71 @@ impl PairKernel<'_> {
         for i in i0..i1 {
             let hi = &hot[i];
             let (ri, mi) = (hi.r, hi.m);
-            let mat_i = hi.material as usize;
-            for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
-                let hj = &hot[self.pair_j[k] as usize];
-                let kl = k - out.base;
-                let d = hi.x - hj.x;
-                let dist2 = d.norm_squared();
-                let rj = hj.r;
-                let reach = ri + rj + self.gap;
-                let crosses = self.pair_j[k] as usize >= i1;
-                if dist2 >= reach * reach {
-                    out.forget(kl, crosses);
-                    continue;
-                }
-                let law = self.laws[mat_i * self.n_mat + hj.material as usize];
-                let touch = ri + rj;
-                // Near or beyond touching (rare): decide exactly as the scalar law would
-                // whether the pair exerts a force at all.
-                if dist2 >= touch * touch * (1.0 - 1e-9) {
-                    let delta = ri + rj - dist2.sqrt();
-                    if contact::contact_radius(&law, delta, ri * rj / (ri + rj)).is_none() {
-                        out.forget(kl, crosses);
-                        continue;
+            let law_row = hi.material as usize * self.n_mat;
+            let (row0, row1) = (self.row_start[i] as usize, self.row_start[i + 1] as usize);
+            for c0 in (row0..row1).step_by(ROW_CHUNK) {
+                let c1 = (c0 + ROW_CHUNK).min(row1);
+                // First the range test alone, without branches: whether a pair is in range
+                // is a coin toss for the branch predictor, and a loop without branches keeps
+                // many neighbour loads in flight (both of a neighbour's cache lines: the law
+                // index reads the second). A pair out of range forgets its spring.
+                let mut near = [0u32; ROW_CHUNK];
+                let mut near_law = [0u32; ROW_CHUNK];
+                let mut n_near = 0;
+                for k in c0..c1 {
+                    let j = self.pair_j[k] as usize;
+                    let hj = &hot[j];
+                    let reach = ri + hj.r + self.gap;
+                    let in_range = (hi.x - hj.x).norm_squared() < reach * reach;
+                    near[n_near] = k as u32;
+                    near_law[n_near] = (law_row + hj.material as usize) as u32;
+                    n_near += in_range as usize;
+                    let h = &mut out.history[k - out.base];
+                    *h = std::hint::select_unpredictable(in_range, *h, Vec3::zeros());
+                    if j >= i1 {
+                        // A block-crossing share is written when the pair has a force.
+                        out.to_j[k - out.base] = PairToJ::default();
                     }
                 }
-                let q = PairInput {
-                    d,
-                    dist2,
-                    ri,
-                    rj,
-                    mi,
-                    mj: hj.m,
-                    vi: hi.v,
-                    vj: hj.v,
-                    wi: hi.w,
-                    wj: hj.w,
-                    si: hi.s,
-                    sj: hj.s,
-                    xi: out.history[kl],
-                    law,
-                };
-                batch.push(kl, i - i0, self.pair_j[k] as usize - i0, &q);
-                if batch.n == BATCH {
-                    self.flush(&mut batch, &mut out);
+                for (&k, &law_index) in near[..n_near].iter().zip(&near_law) {
+                    let (k, law_index) = (k as usize, law_index as usize);
+                    let j = self.pair_j[k] as usize;
+                    let hj = &hot[j];
+                    let kl = k - out.base;
+                    let d = hi.x - hj.x;
+                    let dist2 = d.norm_squared();
+                    let rj = hj.r;
+                    let law = self.laws[law_index];
+                    let touch = ri + rj;
+                    // Near or beyond touching (rare): decide exactly as the scalar law would
+                    // whether the pair exerts a force at all.
+                    if dist2 >= touch * touch * (1.0 - 1e-9) {
+                        let delta = ri + rj - dist2.sqrt();
+                        if contact::contact_radius(&law, delta, ri * rj / (ri + rj)).is_none() {
+                            out.history[kl] = Vec3::zeros();
+                            continue;
+                        }
+                    }
+                    let q = PairInput {
+                        d,
+                        dist2,
+                        ri,
+                        rj,
+                        mi,
+                        mj: hj.m,
+                        vi: hi.v,
+                        vj: hj.v,
+                        wi: hi.w,
+                        wj: hj.w,
+                        si: hi.s,
+                        sj: hj.s,
+                        xi: out.history[kl],
+                        law,
+                    };
+                    batch.push(kl, i - i0, j - i0, law_index, &q);
+                    if batch.n == BATCH {
+                        self.flush(&mut batch, &mut out);
+                    }
                 }
             }
         }
@@ -503,16 +573,12 @@ impl PairKernel<'_> {
         if n == 0 {
             return;
         }
-        match (b.any_jkr, b.any_hertz) {
-            (true, false) => evaluate::<JKR>(&b.input, &mut b.out, n, self.dt),
-            (false, _) => evaluate::<HERTZ>(&b.input, &mut b.out, n, self.dt),
-            (true, true) => evaluate::<MIXED>(&b.input, &mut b.out, n, self.dt),
-        }
+        b.evaluate(self.laws, self.dt);
         for k in 0..n {
             let kl = b.pair[k] as usize;
             let row = b.row[k] as usize;
             let r = if b.out.scalar[k] {
-                pair_scalar(&b.input.get(k), self.dt)
+                pair_scalar(&b.input.get_with(k, self.laws[b.law[k] as usize]), self.dt)
             } else {
                 Some(PairOutput {
                     force: get3(&b.out.force, k),
@@ -538,7 +604,8 @@ impl PairKernel<'_> {
                         };
                     }
                 }
-                None => out.forget(kl, b.second[k] as usize >= out.force.len()),
+                // The share of a block-crossing pair is zero already.
+                None => out.history[kl] = Vec3::zeros(),
             }
             let ratio = b.out.ratio[k];
             if ratio > out.worst.0 {
@@ -548,21 +615,6 @@ impl PairKernel<'_> {
         b.n = 0;
         b.any_jkr = false;
         b.any_hertz = false;
-    }
-}
-
-impl Slices<'_> {
-    /// A pair without force: its spring is forgotten, and a block-crossing pair leaves a
-    /// zero share for the gather (in-block pairs are never gathered, so are not written).
-    #[inline(always)]
-    fn forget(&mut self, kl: usize, crosses: bool) {
-        // Most are zero already: leaving them unwritten saves the cache line's write-back.
-        if self.history[kl] != Vec3::zeros() {
-            self.history[kl] = Vec3::zeros();
-        }
-        if crosses {
-            self.to_j[kl] = PairToJ::default();
-        }
     }
 }
 
@@ -649,16 +701,14 @@ mod tests {
                     contact::contact_radius(&q.law, g.overlap, g.r_star).is_some()
                 })
                 .collect();
+            // One law per batch (JKR, Hertz) reads it as a constant, mixed batches per contact.
+            let laws = [law(0.0), law(2.79)];
             for chunk in pairs.chunks(BATCH) {
                 let mut b = Batch::new();
                 for (k, q) in chunk.iter().enumerate() {
-                    b.push(k, 0, 1 << 20, q);
+                    b.push(k, 0, 1 << 20, q.law.jkr() as usize, q);
                 }
-                match mode {
-                    JKR => evaluate::<JKR>(&b.input, &mut b.out, b.n, dt),
-                    HERTZ => evaluate::<HERTZ>(&b.input, &mut b.out, b.n, dt),
-                    _ => evaluate::<MIXED>(&b.input, &mut b.out, b.n, dt),
-                }
+                b.evaluate(&laws, dt);
                 for (k, q) in chunk.iter().enumerate() {
                     let r = pair_scalar(q, dt).expect("in range");
                     if b.out.scalar[k] {

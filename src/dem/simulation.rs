@@ -735,6 +735,16 @@ fn boundary_contacts(
     let mat = p.material[i] as usize;
     // Attraction may act across a small gap: look a little beyond touching.
     let range = r + gap;
+    let cands = nl.triangles(i);
+    if *count == 0
+        && cands.is_empty()
+        && walls
+            .iter()
+            .all(|wall| (x - wall.point).dot(&wall.normal) >= range)
+    {
+        // Nothing near and nothing remembered: the common case inside a bed.
+        return 0.0;
+    }
     let mut touches: [Option<Touch>; 16] = [None; 16];
     let mut nt = 0usize;
     for (w, wall) in walls.iter().enumerate() {
@@ -750,11 +760,6 @@ fn boundary_contacts(
             });
             nt += 1;
         }
-    }
-    let cands = nl.triangles(i);
-    if nt == 0 && cands.is_empty() && *count == 0 {
-        // Nothing near and nothing remembered: the common case inside a bed.
-        return 0.0;
     }
     let mut start = 0;
     while start < cands.len() {
@@ -788,8 +793,10 @@ fn boundary_contacts(
 
     // Carry histories: same key first, else inherit from a vanished contact on the same mesh
     // (a particle sliding across a shared edge keeps its spring).
-    let old: [WallSlot; WALL_SLOTS] = *slots;
+    // Slots past `count` are empty: only the used ones are copied (the slot arrays are cold).
     let old_n = *count as usize;
+    let mut old = [EMPTY; WALL_SLOTS];
+    old[..old_n].copy_from_slice(&slots[..old_n]);
     let mut used = [false; WALL_SLOTS];
     let mut new_n = 0usize;
     let mut worst: f64 = 0.0;
@@ -837,7 +844,7 @@ fn boundary_contacts(
             }
         }
     }
-    for s in slots.iter_mut().skip(new_n) {
+    for s in slots.iter_mut().take(old_n).skip(new_n) {
         *s = EMPTY;
     }
     *count = new_n as u8;
