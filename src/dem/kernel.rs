@@ -78,6 +78,10 @@ pub(crate) struct PairKernel<'a> {
     pub n_mat: usize,
     pub row_start: &'a [u32],
     pub pair_j: &'a [u32],
+    /// Share slot of each pair that crosses blocks, and the first slot of each block
+    /// (see `NeighborList::ensure_cross`).
+    pub cross_slot: &'a [u32],
+    pub block_slot_start: &'a [u32],
     /// Largest JKR cut-off gap, m.
     pub gap: f64,
     /// Increment of the tangential springs (0 when only evaluating forces).
@@ -448,14 +452,15 @@ fn evaluate<const MODE: u8, const UNIFORM: bool>(
 }
 
 impl PairKernel<'_> {
-    /// Rows `i0..i1`; the slices hold exactly those rows' pairs and particles. Returns the
-    /// worst overlap ratio and its pair (first pair on ties, 0 when none overlaps).
+    /// Rows `i0..i1` (whole blocks); the slices hold exactly those rows' pairs, share
+    /// slots and particles. Returns the worst overlap ratio and its pair (first pair on
+    /// ties, 0 when none overlaps).
     pub fn rows(
         &self,
         i0: usize,
         i1: usize,
         history: &mut [Vec3],
-        to_j: &mut [PairToJ],
+        shares: &mut [PairToJ],
         force: &mut [Vec3],
         torque: &mut [Vec3],
     ) -> (f64, usize) {
@@ -464,7 +469,9 @@ impl PairKernel<'_> {
             let mid = i0 + (i1 - i0).div_ceil(ROW_BLOCK) / 2 * ROW_BLOCK;
             let split = (self.row_start[mid] - self.row_start[i0]) as usize;
             let (h0, h1) = history.split_at_mut(split);
-            let (o0, o1) = to_j.split_at_mut(split);
+            let slots =
+                self.block_slot_start[mid / ROW_BLOCK] - self.block_slot_start[i0 / ROW_BLOCK];
+            let (o0, o1) = shares.split_at_mut(slots as usize);
             let (f0, f1) = force.split_at_mut(mid - i0);
             let (t0, t1) = torque.split_at_mut(mid - i0);
             let (a, b) = rayon::join(
@@ -475,8 +482,9 @@ impl PairKernel<'_> {
         }
         let mut out = Slices {
             base: self.row_start[i0] as usize,
+            slot_base: self.block_slot_start[i0 / ROW_BLOCK] as usize,
             history,
-            to_j,
+            shares,
             force,
             torque,
             worst: (0.0, usize::MAX),
@@ -517,8 +525,9 @@ impl PairKernel<'_> {
                     let h = &mut out.history[k - out.base];
                     *h = std::hint::select_unpredictable(in_range, *h, Vec3::zeros());
                     if j >= i1 {
-                        // A block-crossing share is written when the pair has a force.
-                        out.to_j[k - out.base] = PairToJ::default();
+                        // A block-crossing share is written again if the pair has a force.
+                        out.shares[self.cross_slot[k] as usize - out.slot_base] =
+                            PairToJ::default();
                     }
                 }
                 for (&k, &law_index) in near[..n_near].iter().zip(&near_law) {
@@ -598,10 +607,11 @@ impl PairKernel<'_> {
                         out.force[j] -= r.force;
                         out.torque[j] += r.torque_j;
                     } else {
-                        out.to_j[kl] = PairToJ {
-                            force: r.force,
-                            torque_j: r.torque_j,
-                        };
+                        out.shares[self.cross_slot[out.base + kl] as usize - out.slot_base] =
+                            PairToJ {
+                                force: r.force,
+                                torque_j: r.torque_j,
+                            };
                     }
                 }
                 // The share of a block-crossing pair is zero already.
@@ -622,8 +632,10 @@ impl PairKernel<'_> {
 struct Slices<'a> {
     /// Global index of the first pair of the slices.
     base: usize,
+    /// Global index of the first share slot of the slices.
+    slot_base: usize,
     history: &'a mut [Vec3],
-    to_j: &'a mut [PairToJ],
+    shares: &'a mut [PairToJ],
     force: &'a mut [Vec3],
     torque: &'a mut [Vec3],
     worst: (f64, usize),

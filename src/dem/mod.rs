@@ -15,3 +15,16 @@ pub use material::{Material, MaterialSet, PairCoefficients};
 pub use mesh::{TriMesh, Vec3};
 pub use simulation::{SimConfig, Simulation};
 pub use surface::{Motion, MovingMesh, PlaneWall};
+
+/// Asks the CPU to fetch the cache line at `p` (a hint: nothing is read, any address is
+/// allowed; a no-op off x86-64).
+#[inline(always)]
+pub(crate) fn prefetch(p: *const u8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and reads nothing into the program.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p as *const i8)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}

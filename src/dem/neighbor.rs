@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 /// The pair kernel takes rows in blocks of this many particles. A pair whose second
 /// particle lies in the first one's block is added to both particles there and then; only
-/// pairs that cross a block boundary go through the reverse list ([`NeighborList::cross_reverse`]).
+/// pairs that cross a block boundary leave a share for the gather ([`NeighborList::cross_shares`]).
 /// Blocks depend on the particle count only, so sums do not depend on the thread count.
 pub const ROW_BLOCK: usize = 2048;
 
@@ -16,6 +16,15 @@ pub const ROW_BLOCK: usize = 2048;
 #[inline]
 pub fn block_end(i: usize, n: usize) -> usize {
     ((i / ROW_BLOCK + 1) * ROW_BLOCK).min(n)
+}
+
+/// What the pair kernel reads of the list, and the histories it updates.
+pub(crate) struct KernelView<'a> {
+    pub row_start: &'a [u32],
+    pub pair_j: &'a [u32],
+    pub cross_slot: &'a [u32],
+    pub block_slot_start: &'a [u32],
+    pub history: &'a mut [Vec3],
 }
 
 /// A triangle of one mesh, as a neighbour-list candidate.
@@ -45,12 +54,21 @@ pub struct NeighborList {
     /// layout is unchanged).
     rev_start: Vec<u32>,
     rev_pair: Vec<u32>,
-    /// Pairs by second particle, only those crossing a [`ROW_BLOCK`] boundary (derived
-    /// from the pairs, so not stored: rebuilt after a load).
+    /// The share slots each particle receives as the second of block-crossing pairs, in
+    /// pair order (`cross_slot_of[cross_start[j]..cross_start[j + 1]]`). This and the next
+    /// two are derived from the pairs, so not stored: rebuilt after a load or a build.
     #[serde(skip)]
     cross_start: Vec<u32>,
     #[serde(skip)]
-    cross_pair: Vec<u32>,
+    cross_slot_of: Vec<u32>,
+    /// Share slot of each pair (`u32::MAX` for a pair within one block). Slots are grouped
+    /// by the first particle's block, and within a block ordered by second particle, so a
+    /// kernel task writes its own slice and the gather reads each block's slice in order.
+    #[serde(skip)]
+    cross_slot: Vec<u32>,
+    /// First share slot of each row block (blocks + 1 entries).
+    #[serde(skip)]
+    block_slot_start: Vec<u32>,
     tri_start: Vec<u32>,
     tri_candidates: Vec<TriangleRef>,
     reference_position: Vec<Vec3>,
@@ -103,20 +121,33 @@ impl NeighborList {
         &self.row_start
     }
 
-    /// Row starts and second particles, with the histories mutable alongside (the pair
-    /// kernel's view).
-    pub(crate) fn rows_and_history_mut(&mut self) -> (&[u32], &[u32], &mut [Vec3]) {
-        (&self.row_start, &self.pair_j, &mut self.history)
+    /// The pair kernel's view: row starts, second particles, share slots of the pairs and
+    /// first slots of the blocks (valid after [`NeighborList::ensure_cross`]), with the histories
+    /// mutable alongside.
+    pub(crate) fn kernel_view(&mut self) -> KernelView<'_> {
+        KernelView {
+            row_start: &self.row_start,
+            pair_j: &self.pair_j,
+            cross_slot: &self.cross_slot,
+            block_slot_start: &self.block_slot_start,
+            history: &mut self.history,
+        }
     }
 
-    /// Pair indices whose second particle is `i` and whose first particle lies in another
-    /// row block (see [`ROW_BLOCK`]), in pair order. Valid after [`NeighborList::ensure_cross`].
+    /// Share slots of the pairs whose second particle is `i` and whose first particle lies
+    /// in another row block (see [`ROW_BLOCK`]), in pair order. Valid after
+    /// [`NeighborList::ensure_cross`].
     #[inline]
-    pub fn cross_reverse(&self, i: usize) -> &[u32] {
-        &self.cross_pair[self.cross_start[i] as usize..self.cross_start[i + 1] as usize]
+    pub fn cross_shares(&self, i: usize) -> &[u32] {
+        &self.cross_slot_of[self.cross_start[i] as usize..self.cross_start[i + 1] as usize]
     }
 
-    /// Builds the block-crossing reverse list if it is missing (after a load or a build).
+    /// Number of block-crossing pairs (share slots). Valid after [`NeighborList::ensure_cross`].
+    pub(crate) fn cross_count(&self) -> usize {
+        self.cross_slot_of.len()
+    }
+
+    /// Builds the block-crossing share slots if they are missing (after a load or a build).
     pub fn ensure_cross(&mut self, n: usize) {
         if self.cross_start.len() == n + 1 {
             return;
@@ -125,11 +156,26 @@ impl NeighborList {
         let crossing: Vec<u32> = (0..j.len() as u32)
             .filter(|&k| j[k as usize] as usize >= block_end(i[k as usize] as usize, n))
             .collect();
+        // By second particle (pair order within one): the order the gather sums them in.
         let second: Vec<usize> = crossing.iter().map(|&k| j[k as usize] as usize).collect();
         let (start, order) = counting_sort(&second, n);
-        let pairs = order.iter().map(|&c| crossing[c as usize]).collect();
+        let by_second: Vec<u32> = order.iter().map(|&c| crossing[c as usize]).collect();
+        // Slots: that order, grouped (stably) by the block of the first particle.
+        let writer: Vec<usize> = by_second
+            .iter()
+            .map(|&k| i[k as usize] as usize / ROW_BLOCK)
+            .collect();
+        let (block_slot_start, by_block) = counting_sort(&writer, n.div_ceil(ROW_BLOCK));
+        let mut slot_of = vec![0u32; by_second.len()];
+        let mut cross_slot = vec![u32::MAX; j.len()];
+        for (slot, &r) in by_block.iter().enumerate() {
+            slot_of[r as usize] = slot as u32;
+            cross_slot[by_second[r as usize] as usize] = slot as u32;
+        }
         self.cross_start = start;
-        self.cross_pair = pairs;
+        self.cross_slot_of = slot_of;
+        self.cross_slot = cross_slot;
+        self.block_slot_start = block_slot_start;
     }
 
     /// Triangle candidates of particle `i`, sorted by mesh then triangle.

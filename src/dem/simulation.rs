@@ -118,12 +118,15 @@ struct PairOut {
 /// Buffers reused from step to step (not part of the state: rebuilt on demand).
 #[derive(Debug, Clone, Default)]
 struct Scratch {
-    to_j: Vec<PairToJ>,
+    /// Shares of block-crossing pairs for their second particle, by share slot.
+    shares: Vec<PairToJ>,
     /// What the pair kernel reads of each particle, packed (see [`Hot`]).
     hot: Vec<Hot>,
     /// `hot` was written from the current state (by the drift pass).
     hot_fresh: bool,
     laws: Vec<LawConstants>,
+    /// The wall-slot counts being written by the gather (swapped with the state's).
+    slot_count_next: Vec<u8>,
 }
 
 /// A DEM system: particles, boundaries, materials and the integrator state.
@@ -498,22 +501,24 @@ impl Simulation {
         }
         let nl = &mut self.neighbors;
         nl.ensure_cross(p.len());
-        scratch.to_j.resize(nl.pair_count(), PairToJ::default());
+        scratch.shares.resize(nl.cross_count(), PairToJ::default());
 
         // 1. Pair kernel, row by row: each row sums its first particle's force and torque in
         // registers (gravity first, then the pairs in order, as the gather did before) and
-        // leaves the second particle's share in `to_j`. Rows are split recursively into
-        // disjoint slices, so there is no sharing and no allocation.
+        // leaves the share of a block-crossing pair's second particle in `shares`. Rows are
+        // split recursively into disjoint slices, so there is no sharing and no allocation.
         let mut out_force = std::mem::take(&mut self.particles.force);
         let mut out_torque = std::mem::take(&mut self.particles.torque);
         let p = &self.particles;
-        let (row_start, pair_j, history) = nl.rows_and_history_mut();
+        let view = nl.kernel_view();
         let ctx = PairKernel {
             laws: &scratch.laws,
             n_mat,
             hot: &scratch.hot,
-            row_start,
-            pair_j,
+            row_start: view.row_start,
+            pair_j: view.pair_j,
+            cross_slot: view.cross_slot,
+            block_slot_start: view.block_slot_start,
             gap,
             dt: dt_history,
             gravity: self.config.gravity,
@@ -522,8 +527,8 @@ impl Simulation {
         let worst = ctx.rows(
             0,
             n,
-            history,
-            &mut scratch.to_j,
+            view.history,
+            &mut scratch.shares,
             &mut out_force,
             &mut out_torque,
         );
@@ -552,7 +557,7 @@ impl Simulation {
 
         // 2. Gather per particle: the row sums, then pairs as second particle, walls, meshes.
         let nl = &self.neighbors;
-        let to_j = &self.scratch.to_j;
+        let shares = &self.scratch.shares;
         let walls = &self.walls;
         let meshes = &self.meshes;
         let max_overlap = self.config.max_overlap_fraction;
@@ -562,17 +567,32 @@ impl Simulation {
         let mut velocity = std::mem::take(&mut self.particles.velocity);
         let mut omega = std::mem::take(&mut self.particles.omega);
         let p = &self.particles;
+        // The old wall-slot counts stay readable during the gather (new ones go to a second
+        // buffer): a particle with wall contacts a few places ahead has its slots prefetched,
+        // since few particles have any and their slot arrays are cold.
+        let old_count = std::mem::take(&mut self.slot_count);
+        let mut new_count = std::mem::take(&mut self.scratch.slot_count_next);
+        new_count.clear();
+        new_count.resize(old_count.len(), 0);
+        let slots_at = self.slots.as_ptr() as usize;
+        const AHEAD: usize = 8;
         let worst_wall = out_force
             .par_iter_mut()
             .zip(out_torque.par_iter_mut())
             .zip(velocity.par_iter_mut())
             .zip(omega.par_iter_mut())
             .zip(self.slots.par_iter_mut())
-            .zip(self.slot_count.par_iter_mut())
+            .zip(new_count.par_iter_mut())
             .enumerate()
             .with_min_len(512)
-            .map(|(i, (((((f, t), v), w), slots), count))| {
-                let (mut force, mut torque) = add_second_shares(*f, *t, nl.cross_reverse(i), to_j);
+            .map(|(i, (((((f, t), v), w), slots), new))| {
+                if old_count.get(i + AHEAD).is_some_and(|&c| c > 0) {
+                    let at = slots_at + (i + AHEAD) * std::mem::size_of::<[WallSlot; WALL_SLOTS]>();
+                    crate::dem::prefetch(at as *const u8);
+                }
+                let mut count = old_count[i];
+                let count = &mut count;
+                let (mut force, mut torque) = add_second_shares(*f, *t, nl.cross_shares(i), shares);
                 let worst = boundary_contacts(
                     i,
                     p,
@@ -591,6 +611,7 @@ impl Simulation {
                 );
                 *f = force;
                 *t = torque;
+                *new = *count;
                 if let Some(h) = kick {
                     let m = p.mass[i];
                     *v += force * (h / m);
@@ -612,6 +633,8 @@ impl Simulation {
         self.particles.torque = out_torque;
         self.particles.velocity = velocity;
         self.particles.omega = omega;
+        self.slot_count = new_count;
+        self.scratch.slot_count_next = old_count;
         if worst_wall.0 > max_overlap {
             let i = worst_wall.1;
             let x = self.particles.position[i];
@@ -688,10 +711,10 @@ fn add_second_shares(
     mut force: Vec3,
     mut torque: Vec3,
     pairs: &[u32],
-    to_j: &[PairToJ],
+    shares: &[PairToJ],
 ) -> (Vec3, Vec3) {
     for &k in pairs {
-        let o = &to_j[k as usize];
+        let o = &shares[k as usize];
         force -= o.force;
         torque += o.torque_j;
     }
