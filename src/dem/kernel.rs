@@ -30,37 +30,40 @@ pub(crate) struct PairToJ {
     pub torque_j: Vec3,
 }
 
-/// What the kernel reads of a particle, packed in two cache lines: position, radius,
-/// velocity and mass in the first (enough to test a pair and most of a contact), spin and
-/// material in the second. Written by the drift pass, so that a neighbour costs two cache
-/// misses, not one per field.
+/// What the range test reads of a particle: position and radius, two to a cache line.
+/// The kernel reads particles from packed records written by the drift pass, so that a
+/// neighbour costs a cache miss or two, not one per field; most neighbours out of range
+/// cost only this half line.
 #[derive(Debug, Clone, Copy, Default)]
-#[repr(C, align(64))]
-pub(crate) struct Hot {
+#[repr(C, align(32))]
+pub(crate) struct Sphere {
     pub x: Vec3,
     pub r: f64,
+}
+
+/// What a contact reads of a particle beyond [`Sphere`]: one cache line.
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(64))]
+pub(crate) struct Motion {
     pub v: Vec3,
     pub m: f64,
     pub w: Vec3,
     /// 1/|ω| (0 when not spinning).
     pub s: f64,
-    pub material: u32,
 }
 
-impl Hot {
-    /// The packed record of one particle.
-    #[inline(always)]
-    pub fn of(x: Vec3, r: f64, v: Vec3, m: f64, w: Vec3, material: u16) -> Self {
-        Hot {
-            x,
-            r,
+/// The packed records of one particle.
+#[inline(always)]
+pub(crate) fn packed(x: Vec3, r: f64, v: Vec3, m: f64, w: Vec3) -> (Sphere, Motion) {
+    (
+        Sphere { x, r },
+        Motion {
             v,
             m,
             w,
             s: inverse_spin(&w),
-            material: material as u32,
-        }
-    }
+        },
+    )
 }
 
 /// Contacts evaluated together (the batch's arrays stay in L1).
@@ -71,8 +74,10 @@ const ROW_CHUNK: usize = 32;
 
 /// Inputs of the pair kernel, shared by every task.
 pub(crate) struct PairKernel<'a> {
-    /// The particles, packed.
-    pub hot: &'a [Hot],
+    /// The particles, packed (see [`Sphere`]).
+    pub sphere: &'a [Sphere],
+    pub motion: &'a [Motion],
+    pub material: &'a [u16],
     /// Law constants per material pair, `laws[a * n_mat + b]`.
     pub laws: &'a [LawConstants],
     pub n_mat: usize,
@@ -490,37 +495,34 @@ impl PairKernel<'_> {
             worst: (0.0, usize::MAX),
         };
         let mut batch = Batch::new();
-        let hot = self.hot;
+        let (sphere, motion) = (self.sphere, self.motion);
         for ((f, t), h) in out
             .force
             .iter_mut()
             .zip(out.torque.iter_mut())
-            .zip(&hot[i0..i1])
+            .zip(&motion[i0..i1])
         {
             *f = self.gravity * h.m;
             *t = Vec3::zeros();
         }
         for i in i0..i1 {
-            let hi = &hot[i];
-            let (ri, mi) = (hi.r, hi.m);
-            let law_row = hi.material as usize * self.n_mat;
+            let (si, hi) = (&sphere[i], &motion[i]);
+            let (ri, mi) = (si.r, hi.m);
+            let law_row = self.material[i] as usize * self.n_mat;
             let (row0, row1) = (self.row_start[i] as usize, self.row_start[i + 1] as usize);
             for c0 in (row0..row1).step_by(ROW_CHUNK) {
                 let c1 = (c0 + ROW_CHUNK).min(row1);
                 // First the range test alone, without branches: whether a pair is in range
                 // is a coin toss for the branch predictor, and a loop without branches keeps
-                // many neighbour loads in flight (both of a neighbour's cache lines: the law
-                // index reads the second). A pair out of range forgets its spring.
+                // many neighbour loads in flight. A pair out of range forgets its spring.
                 let mut near = [0u32; ROW_CHUNK];
-                let mut near_law = [0u32; ROW_CHUNK];
                 let mut n_near = 0;
                 for k in c0..c1 {
                     let j = self.pair_j[k] as usize;
-                    let hj = &hot[j];
-                    let reach = ri + hj.r + self.gap;
-                    let in_range = (hi.x - hj.x).norm_squared() < reach * reach;
+                    let sj = &sphere[j];
+                    let reach = ri + sj.r + self.gap;
+                    let in_range = (si.x - sj.x).norm_squared() < reach * reach;
                     near[n_near] = k as u32;
-                    near_law[n_near] = (law_row + hj.material as usize) as u32;
                     n_near += in_range as usize;
                     let h = &mut out.history[k - out.base];
                     *h = std::hint::select_unpredictable(in_range, *h, Vec3::zeros());
@@ -530,14 +532,15 @@ impl PairKernel<'_> {
                             PairToJ::default();
                     }
                 }
-                for (&k, &law_index) in near[..n_near].iter().zip(&near_law) {
-                    let (k, law_index) = (k as usize, law_index as usize);
+                for &k in &near[..n_near] {
+                    let k = k as usize;
                     let j = self.pair_j[k] as usize;
-                    let hj = &hot[j];
+                    let (sj, hj) = (&sphere[j], &motion[j]);
                     let kl = k - out.base;
-                    let d = hi.x - hj.x;
+                    let d = si.x - sj.x;
                     let dist2 = d.norm_squared();
-                    let rj = hj.r;
+                    let rj = sj.r;
+                    let law_index = law_row + self.material[j] as usize;
                     let law = self.laws[law_index];
                     let touch = ri + rj;
                     // Near or beyond touching (rare): decide exactly as the scalar law would

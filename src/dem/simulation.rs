@@ -9,7 +9,7 @@
 use crate::dem::contact::{
     self, ContactGeometry, LawConstants, PairFactors, rolling::rolling_torque,
 };
-use crate::dem::kernel::{Hot, PairKernel, PairToJ};
+use crate::dem::kernel::{Motion, PairKernel, PairToJ, Sphere, packed};
 use crate::dem::material::{MaterialSet, rayleigh_time_step};
 use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
@@ -120,9 +120,10 @@ struct PairOut {
 struct Scratch {
     /// Shares of block-crossing pairs for their second particle, by share slot.
     shares: Vec<PairToJ>,
-    /// What the pair kernel reads of each particle, packed (see [`Hot`]).
-    hot: Vec<Hot>,
-    /// `hot` was written from the current state (by the drift pass).
+    /// What the pair kernel reads of each particle, packed (see [`Sphere`]).
+    sphere: Vec<Sphere>,
+    motion: Vec<Motion>,
+    /// `sphere` and `motion` were written from the current state (by the drift pass).
     hot_fresh: bool,
     laws: Vec<LawConstants>,
     /// The wall-slot counts being written by the gather (swapped with the state's).
@@ -398,24 +399,25 @@ impl Simulation {
     fn kick_drift(&mut self, h: f64, dt: f64) -> Result<Option<f64>> {
         let (lo, hi) = (self.config.domain_min, self.config.domain_max);
         let p = &mut self.particles;
-        let (force, torque, mass, radius, material) =
-            (&p.force, &p.torque, &p.mass, &p.radius, &p.material);
+        let (force, torque, mass, radius) = (&p.force, &p.torque, &p.mass, &p.radius);
         let reference = self.neighbors.reference_positions(p.len());
-        let hot = &mut self.scratch.hot;
-        hot.resize(p.len(), Hot::default());
+        let scratch = &mut self.scratch;
+        scratch.sphere.resize(p.len(), Sphere::default());
+        scratch.motion.resize(p.len(), Motion::default());
         let (bad, moved2) = p
             .position
             .par_iter_mut()
             .zip(p.velocity.par_iter_mut())
             .zip(p.omega.par_iter_mut())
-            .zip(hot.par_iter_mut())
+            .zip(scratch.sphere.par_iter_mut())
+            .zip(scratch.motion.par_iter_mut())
             .enumerate()
             .with_min_len(2048)
-            .map(|(i, (((x, v), w), s))| {
+            .map(|(i, ((((x, v), w), s), m))| {
                 *v += force[i] * (h / mass[i]);
                 *w += torque[i] * (h / (0.4 * mass[i] * radius[i] * radius[i]));
                 *x += *v * dt;
-                *s = Hot::of(*x, radius[i], *v, mass[i], *w, material[i]);
+                (*s, *m) = packed(*x, radius[i], *v, mass[i], *w);
                 let ok = x.iter().all(|c| c.is_finite())
                     && x.x >= lo.x
                     && x.y >= lo.y
@@ -481,21 +483,25 @@ impl Simulation {
         let p = &self.particles;
         // 1/|ω| once per particle (the rolling torque of every contact needs it); a step has
         // it from the drift pass.
-        if !std::mem::take(&mut scratch.hot_fresh) || scratch.hot.len() != p.len() {
-            scratch.hot.resize(p.len(), Hot::default());
+        if !std::mem::take(&mut scratch.hot_fresh)
+            || scratch.sphere.len() != p.len()
+            || scratch.motion.len() != p.len()
+        {
+            scratch.sphere.resize(p.len(), Sphere::default());
+            scratch.motion.resize(p.len(), Motion::default());
             scratch
-                .hot
+                .sphere
                 .par_iter_mut()
+                .zip(scratch.motion.par_iter_mut())
                 .enumerate()
                 .with_min_len(4096)
-                .for_each(|(i, s)| {
-                    *s = Hot::of(
+                .for_each(|(i, (s, m))| {
+                    (*s, *m) = packed(
                         p.position[i],
                         p.radius[i],
                         p.velocity[i],
                         p.mass[i],
                         p.omega[i],
-                        p.material[i],
                     )
                 });
         }
@@ -514,7 +520,9 @@ impl Simulation {
         let ctx = PairKernel {
             laws: &scratch.laws,
             n_mat,
-            hot: &scratch.hot,
+            sphere: &scratch.sphere,
+            motion: &scratch.motion,
+            material: &p.material,
             row_start: view.row_start,
             pair_j: view.pair_j,
             cross_slot: view.cross_slot,
