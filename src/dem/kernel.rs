@@ -69,6 +69,10 @@ pub(crate) fn packed(x: Vec3, r: f64, v: Vec3, m: f64, w: Vec3) -> (Sphere, Moti
 /// Contacts evaluated together (the batch's arrays stay in L1).
 pub(crate) const BATCH: usize = 64;
 
+/// How many pairs ahead the neighbour records are prefetched (the out-of-order window alone
+/// covers about one chunk; 24–128 measured alike, all better than none).
+const PREFETCH_PAIRS: usize = 32;
+
 /// Pairs of a row range-tested together.
 const ROW_CHUNK: usize = 32;
 
@@ -518,6 +522,10 @@ impl PairKernel<'_> {
                 let mut near = [0u32; ROW_CHUNK];
                 let mut n_near = 0;
                 for k in c0..c1 {
+                    if let Some(&a) = self.pair_j.get(k + PREFETCH_PAIRS) {
+                        crate::dem::prefetch((&sphere[a as usize] as *const Sphere).cast());
+                        crate::dem::prefetch((&motion[a as usize] as *const Motion).cast());
+                    }
                     let j = self.pair_j[k] as usize;
                     let sj = &sphere[j];
                     let reach = ri + sj.r + self.gap;
