@@ -598,8 +598,7 @@ impl Simulation {
                     let at = slots_at + (i + AHEAD) * std::mem::size_of::<[WallSlot; WALL_SLOTS]>();
                     crate::dem::prefetch(at as *const u8);
                 }
-                let mut count = old_count[i];
-                let count = &mut count;
+                *new = old_count[i];
                 let (mut force, mut torque) = add_second_shares(*f, *t, nl.cross_shares(i), shares);
                 let worst = boundary_contacts(
                     i,
@@ -611,7 +610,7 @@ impl Simulation {
                     meshes,
                     nl,
                     slots,
-                    count,
+                    new,
                     &mut force,
                     &mut torque,
                     dt_history,
@@ -619,7 +618,6 @@ impl Simulation {
                 );
                 *f = force;
                 *t = torque;
-                *new = *count;
                 if let Some(h) = kick {
                     let m = p.mass[i];
                     *v += force * (h / m);
