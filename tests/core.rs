@@ -58,9 +58,9 @@ fn small_system() -> Simulation {
         (p.z > 0.03) as u32
     })
     .unwrap();
-    for i in 0..sim.particles.len() {
-        if sim.particles.tag[i] == 1 {
-            sim.particles.material[i] = 1;
+    for i in 0..sim.particles().len() {
+        if sim.particles().tag[i] == 1 {
+            sim.particles_mut().material[i] = 1;
         }
     }
     let plate = TriMesh::cuboid(plo, phi);
@@ -75,7 +75,7 @@ fn small_system() -> Simulation {
 }
 
 fn state(sim: &Simulation) -> Vec<u64> {
-    let p = &sim.particles;
+    let p = &sim.particles();
     p.position
         .iter()
         .chain(&p.velocity)
@@ -95,7 +95,7 @@ fn restart_continues_bit_for_bit() {
     b.save_checkpoint(&path).unwrap();
     let mut c = Simulation::load_checkpoint(&path).unwrap();
     c.run(300).unwrap();
-    assert!(a.particles.kinetic_energy() > 0.0);
+    assert!(a.particles().kinetic_energy() > 0.0);
     assert_eq!(
         state(&a),
         state(&c),
@@ -106,6 +106,25 @@ fn restart_continues_bit_for_bit() {
         c.meshes[0].force.map(f64::to_bits)
     );
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn edits_between_steps_take_effect() {
+    // A step ends by kicking and drifting the particles ahead for the next one; an edit of
+    // the particles in between must replace that head start.
+    let mut a = small_system();
+    a.run(50).unwrap();
+    let mut b = a.clone();
+    let kick = 0.1;
+    b.particles_mut().velocity[0].x += kick;
+    a.step().unwrap();
+    b.step().unwrap();
+    let dx = b.particles().position[0].x - a.particles().position[0].x;
+    let expected = kick * a.config.time_step;
+    assert!(
+        (dx - expected).abs() < 1e-6 * expected,
+        "moved {dx:e} m further, expected {expected:e} m"
+    );
 }
 
 #[test]
@@ -174,7 +193,7 @@ fn overlapping_start_and_escape_are_reported_with_cause() {
     )
     .unwrap();
     sim.add_particle(Vec3::zeros(), 0.004, 0, 0).unwrap();
-    sim.particles.velocity[0] = Vec3::new(100.0, 0.0, 0.0);
+    sim.particles_mut().velocity[0] = Vec3::new(100.0, 0.0, 0.0);
     let e = sim.run(1000).unwrap_err().to_string();
     assert!(e.contains("left the domain"), "{e}");
 }

@@ -28,8 +28,11 @@ fn bed_dir() -> PathBuf {
 fn saved_bed_loads_back_identical() {
     let bed = bed();
     let loaded = Bed::load(&Bed::cache_path(&bed_dir(), "tiny", 7)).unwrap();
-    assert_eq!(loaded.sim.particles.len(), bed.sim.particles.len());
-    assert_eq!(loaded.sim.particles.position, bed.sim.particles.position);
+    assert_eq!(loaded.sim.particles().len(), bed.sim.particles().len());
+    assert_eq!(
+        loaded.sim.particles().position,
+        bed.sim.particles().position
+    );
     assert_eq!(loaded.model, bed.model);
 }
 
@@ -78,9 +81,9 @@ fn bed_layers_sit_in_their_bands_near_their_densities() {
             report.depth_m,
             bands[k]
         );
-        let mut z: Vec<f64> = (0..bed.sim.particles.len())
-            .filter(|&i| layer_of(bed.sim.particles.tag[i]) as usize == k)
-            .map(|i| -bed.sim.particles.position[i].z)
+        let mut z: Vec<f64> = (0..bed.sim.particles().len())
+            .filter(|&i| layer_of(bed.sim.particles().tag[i]) as usize == k)
+            .map(|i| -bed.sim.particles().position[i].z)
             .collect();
         z.sort_by(|a, b| a.total_cmp(b));
         let median = z[z.len() / 2];
@@ -92,7 +95,7 @@ fn bed_layers_sit_in_their_bands_near_their_densities() {
         );
     }
     assert!(
-        bed.sim.particles.position.iter().all(|p| p.z < 0.01),
+        bed.sim.particles().position.iter().all(|p| p.z < 0.01),
         "surface trimmed at z = 0"
     );
 }

@@ -42,7 +42,7 @@ pub fn run(a: BedArgs) -> anyhow::Result<()> {
     let bed = bed_for(&a)?;
     if a.json {
         let doc = serde_json::json!({
-            "preset": a.preset, "seed": a.seed, "particles": bed.sim.particles.len(),
+            "preset": a.preset, "seed": a.seed, "particles": bed.sim.particles().len(),
             "bed_depth_m": bed.bed_depth_m, "settle_time_s": bed.settle_time_s, "layers": bed.layers,
             "path": Bed::cache_path(&a.beds, &a.preset, a.seed),
         });
@@ -52,7 +52,7 @@ pub fn run(a: BedArgs) -> anyhow::Result<()> {
             "bed {} (seed {}): {} particles, depth {:.0} mm, settled {:.2} s, saved to {}",
             a.preset,
             a.seed,
-            bed.sim.particles.len(),
+            bed.sim.particles().len(),
             bed.bed_depth_m * 1e3,
             bed.settle_time_s,
             Bed::cache_path(&a.beds, &a.preset, a.seed).display()

@@ -78,7 +78,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             Bed::Peer(path) => bench_bed::bed_from_dump(&model, path)
                 .with_context(|| format!("reading the peer bed {}", path.display()))?,
         };
-        let n = bed.particles.len();
+        let n = bed.particles().len();
         let label = match &source {
             Bed::Ours(_) => "subsoil".to_string(),
             Bed::Peer(path) => path.display().to_string(),

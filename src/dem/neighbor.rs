@@ -1,8 +1,8 @@
 //! Cell grid + Verlet list with a skin. Pair rows are sorted, so tangential histories are
 //! carried from one build to the next by lookup; triangles are binned in the same grid.
 
+use crate::dem::kernel::Sphere;
 use crate::dem::mesh::Vec3;
-use crate::dem::particles::Particles;
 use crate::dem::surface::MovingMesh;
 use rayon::prelude::*;
 
@@ -189,38 +189,25 @@ impl NeighborList {
         self.pair_i.len()
     }
 
-    /// Whether the list must be rebuilt: some pair or particle–triangle distance may have
-    /// closed by more than `margin` (skin minus the largest cut-off gap) since the build.
-    pub fn needs_rebuild(&self, particles: &Particles, meshes: &[MovingMesh], margin: f64) -> bool {
-        let moved = self.reference_positions(particles.len()).map(|r| {
-            particles
-                .position
-                .par_iter()
-                .zip(r.par_iter())
-                .map(|(p, r)| (p - r).norm_squared())
-                .reduce(|| 0.0, f64::max)
-                .sqrt()
-        });
-        self.needs_rebuild_after(moved, particles, meshes, margin)
-    }
-
     /// Positions at the last build, when there is a valid build for `particles` particles.
     pub(crate) fn reference_positions(&self, particles: usize) -> Option<&[Vec3]> {
         (self.built && self.reference_position.len() == particles)
             .then_some(&self.reference_position[..])
     }
 
-    /// [`NeighborList::needs_rebuild`] given the largest particle displacement since the
-    /// build (`None`: no valid build), computed by the caller in its own pass.
+    /// Whether the list must be rebuilt: some pair or particle–triangle distance may have
+    /// closed by more than `margin` (skin minus the largest cut-off gap) since the build.
+    /// `moved` is the largest displacement of any of the `n` particles since the build
+    /// (`None`: no valid build), computed by the caller in its own pass.
     pub(crate) fn needs_rebuild_after(
         &self,
         moved: Option<f64>,
-        particles: &Particles,
+        n: usize,
         meshes: &[MovingMesh],
         margin: f64,
     ) -> bool {
         let Some(max_p) = moved else { return true };
-        if !self.built || self.reference_position.len() != particles.len() {
+        if !self.built || self.reference_position.len() != n {
             return true;
         }
         let max_m = meshes
@@ -231,17 +218,14 @@ impl NeighborList {
         2.0 * max_p > margin || max_p + max_m > margin
     }
 
-    /// Rebuilds pairs (carrying histories over) and triangle candidates.
-    pub fn build(&mut self, particles: &Particles, meshes: &[MovingMesh]) {
-        let n = particles.len();
-        let (_, r_max) = particles.radius_range();
+    /// Rebuilds pairs (carrying histories over) and triangle candidates for the particles
+    /// `spheres` (the positions of the coming force evaluation).
+    pub(crate) fn build(&mut self, spheres: &[Sphere], meshes: &[MovingMesh]) {
+        let n = spheres.len();
+        let r_max = spheres.iter().fold(0.0, |a: f64, s| a.max(s.r));
         let skin = self.skin;
-        let grid = Grid::new(&particles.position, 2.0 * r_max + skin);
-        let cell_of: Vec<usize> = particles
-            .position
-            .iter()
-            .map(|p| grid.cell_index(p))
-            .collect();
+        let grid = Grid::new(spheres, 2.0 * r_max + skin);
+        let cell_of: Vec<usize> = spheres.iter().map(|s| grid.cell_index(&s.x)).collect();
         let (cell_start, cell_items) = counting_sort(&cell_of, grid.cell_count());
 
         // Pairs within touching distance plus skin, j > i, each row sorted by j. Rows are
@@ -254,8 +238,7 @@ impl NeighborList {
                 let mut js: Vec<u32> = Vec::with_capacity(8 * (i1 - i0));
                 let mut ends: Vec<u32> = Vec::with_capacity(i1 - i0);
                 for i in i0..i1 {
-                    let pi = particles.position[i];
-                    let ri = particles.radius[i];
+                    let Sphere { x: pi, r: ri } = spheres[i];
                     let row0 = js.len();
                     let (cx, cy, cz) = grid.cell_coords(&pi);
                     for z in cz.saturating_sub(1)..=(cz + 1).min(grid.dims[2] - 1) {
@@ -270,9 +253,9 @@ impl NeighborList {
                                 if (j as usize) <= i {
                                     continue;
                                 }
-                                let cut = ri + particles.radius[j as usize] + skin;
-                                if (particles.position[j as usize] - pi).norm_squared() < cut * cut
-                                {
+                                let sj = &spheres[j as usize];
+                                let cut = ri + sj.r + skin;
+                                if (sj.x - pi).norm_squared() < cut * cut {
                                     js.push(j);
                                 }
                             }
@@ -373,8 +356,8 @@ impl NeighborList {
                 if range.is_empty() {
                     return Vec::new();
                 }
-                let p = particles.position[i];
-                let reach_i = particles.radius[i] + skin;
+                let p = spheres[i].x;
+                let reach_i = spheres[i].r + skin;
                 tri_cells[range]
                     .iter()
                     .map(|&(_, t)| t)
@@ -405,8 +388,7 @@ impl NeighborList {
         self.tri_start = tri_start;
         self.tri_candidates = tri_candidates;
         self.reference_position.clear();
-        self.reference_position
-            .extend_from_slice(&particles.position);
+        self.reference_position.extend(spheres.iter().map(|s| s.x));
         self.reference_mesh_displacement = meshes.iter().map(|m| m.displacement).collect();
         self.built = true;
         self.builds += 1;
@@ -451,12 +433,12 @@ struct Grid {
 }
 
 impl Grid {
-    fn new(points: &[Vec3], min_cell: f64) -> Self {
+    fn new(points: &[Sphere], min_cell: f64) -> Self {
         let mut lo = Vec3::repeat(f64::INFINITY);
         let mut hi = Vec3::repeat(f64::NEG_INFINITY);
         for p in points {
-            lo = lo.inf(p);
-            hi = hi.sup(p);
+            lo = lo.inf(&p.x);
+            hi = hi.sup(&p.x);
         }
         if points.is_empty() {
             lo = Vec3::zeros();

@@ -1,7 +1,9 @@
 //! The stepping pipeline: the one place that orders the stages of a time step.
 //!
 //! Velocity Verlet: half kick → drift (+ mesh motion) → neighbour check → pair forces →
-//! per-particle gather with wall/mesh contacts → half kick → boundary force records.
+//! per-particle gather with wall/mesh contacts → half kick → boundary force records. The
+//! gather also does the next step's half kick and drift into the kernel's packed records
+//! (see `Predicted`), so a step makes two passes over the particles, not three.
 //! The pair kernel (`kernel.rs`) adds in-block pairs to both particles and leaves a share per
 //! block-crossing pair, gathered per particle in a fixed order, so the parallel loops need no
 //! atomics and results do not depend on the thread count.
@@ -123,11 +125,28 @@ struct Scratch {
     /// What the pair kernel reads of each particle, packed (see [`Sphere`]).
     sphere: Vec<Sphere>,
     motion: Vec<Motion>,
-    /// `sphere` and `motion` were written from the current state (by the drift pass).
-    hot_fresh: bool,
+    /// The next step's opening half kick and drift, done by the last gather (see
+    /// [`Predicted`]); `sphere` and `motion` then hold the drifted state.
+    predicted: Option<Predicted>,
     laws: Vec<LawConstants>,
     /// The wall-slot counts being written by the gather (swapped with the state's).
     slot_count_next: Vec<u8>,
+}
+
+/// The opening half kick and drift of the coming step, done by the gather of the last step
+/// as soon as a particle's force was known (one pass over the particles fewer per step):
+/// the drifted state sits in the packed records, the particles keep the state at the end
+/// of the step. Dropped when the particles are edited; used only with the settings it
+/// was made with.
+#[derive(Debug, Clone, Copy)]
+struct Predicted {
+    /// Time step and domain it was made with.
+    dt: f64,
+    domain: (Vec3, Vec3),
+    /// First particle that left the domain or is not finite (`usize::MAX`: none).
+    bad: usize,
+    /// Largest squared displacement since the neighbour build (`None`: no valid build).
+    moved2: Option<f64>,
 }
 
 /// A DEM system: particles, boundaries, materials and the integrator state.
@@ -137,8 +156,8 @@ pub struct Simulation {
     pub config: SimConfig,
     /// Materials and pair coefficients.
     pub materials: MaterialSet,
-    /// Particle state.
-    pub particles: Particles,
+    /// Particle state at the end of the last step (read with [`Simulation::particles`]).
+    particles: Particles,
     /// Plane walls.
     pub walls: Vec<PlaneWall>,
     /// Moving meshes.
@@ -264,6 +283,18 @@ impl Simulation {
         self.meshes.len() - 1
     }
 
+    /// The particles, as of the end of the last step.
+    pub fn particles(&self) -> &Particles {
+        &self.particles
+    }
+
+    /// The particles, to edit between steps (initial conditions, tags, a test's set-up).
+    pub fn particles_mut(&mut self) -> &mut Particles {
+        // The next step's head start (see `Predicted`) came from the particles as they were.
+        self.scratch.predicted = None;
+        &mut self.particles
+    }
+
     /// Pairs currently in the neighbour list.
     pub fn neighbor_pairs(&self) -> usize {
         self.neighbors.pair_count()
@@ -351,10 +382,11 @@ impl Simulation {
     fn setup(&mut self) -> Result<()> {
         self.check_settings()?;
         self.neighbors.skin = self.config.skin;
-        self.neighbors.build(&self.particles, &self.meshes);
+        self.pack_records();
+        self.neighbors.build(&self.scratch.sphere, &self.meshes);
         // dt = 0: evaluate forces without adding to the tangential springs.
         let gap = self.largest_cutoff_gap();
-        self.compute_forces(0.0, gap, None)?;
+        self.compute_forces(0.0, gap, false)?;
         self.forces_valid = true;
         Ok(())
     }
@@ -373,9 +405,23 @@ impl Simulation {
             self.setup()?;
         }
         let dt = self.config.time_step;
-        // Three parallel passes per step (kick + drift, pair kernel, gather + kick): each
-        // fork-join is a chance for a worker to lose its core on a shared machine.
-        let moved = self.kick_drift(0.5 * dt, dt)?;
+        // Two parallel passes per step (pair kernel; gather + closing kick + the next
+        // step's opening kick and drift): each fork-join is a chance for a worker to lose
+        // its core on a shared machine. The opening kick and drift has a pass of its own
+        // only after the particles were edited.
+        let domain = (self.config.domain_min, self.config.domain_max);
+        let predicted = match self.scratch.predicted.take() {
+            Some(p)
+                if p.dt == dt
+                    && p.domain == domain
+                    && self.scratch.sphere.len() == self.particles.len() =>
+            {
+                p
+            }
+            _ => self.kick_drift(0.5 * dt, dt),
+        };
+        self.check_drift(&predicted)?;
+        let moved = predicted.moved2.map(f64::sqrt);
         for m in &mut self.meshes {
             m.advance(dt);
         }
@@ -383,91 +429,121 @@ impl Simulation {
         let margin = self.config.skin - 2.0 * gap;
         if self
             .neighbors
-            .needs_rebuild_after(moved, &self.particles, &self.meshes, margin)
+            .needs_rebuild_after(moved, self.particles.len(), &self.meshes, margin)
         {
-            self.neighbors.build(&self.particles, &self.meshes);
+            self.neighbors.build(&self.scratch.sphere, &self.meshes);
         }
-        self.compute_forces(dt, gap, Some(0.5 * dt))?;
+        self.compute_forces(dt, gap, true)?;
         self.time += dt;
         self.step_count += 1;
         Ok(())
     }
 
-    /// One pass per particle: v += F/m · h, ω += T/I · h, x += v · dt, with the domain and
-    /// finiteness guards; also 1/|ω| for the rolling torques and the largest displacement
-    /// since the neighbour build (None when there is no valid build to compare with).
-    fn kick_drift(&mut self, h: f64, dt: f64) -> Result<Option<f64>> {
-        let (lo, hi) = (self.config.domain_min, self.config.domain_max);
-        let p = &mut self.particles;
-        let (force, torque, mass, radius) = (&p.force, &p.torque, &p.mass, &p.radius);
+    /// The packed records of the particles as they are (before a force evaluation that is
+    /// not part of a step).
+    fn pack_records(&mut self) {
+        let p = &self.particles;
+        let scratch = &mut self.scratch;
+        scratch.sphere.resize(p.len(), Sphere::default());
+        scratch.motion.resize(p.len(), Motion::default());
+        scratch
+            .sphere
+            .par_iter_mut()
+            .zip(scratch.motion.par_iter_mut())
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, (s, m))| {
+                (*s, *m) = packed(
+                    p.position[i],
+                    p.radius[i],
+                    p.velocity[i],
+                    p.mass[i],
+                    p.omega[i],
+                )
+            });
+        scratch.predicted = None;
+    }
+
+    /// The opening half kick and drift of a step in a pass of its own (after the particles
+    /// were edited): packed records of the drifted state, particles unchanged.
+    fn kick_drift(&mut self, h: f64, dt: f64) -> Predicted {
+        let domain = (self.config.domain_min, self.config.domain_max);
+        let p = &self.particles;
         let reference = self.neighbors.reference_positions(p.len());
         let scratch = &mut self.scratch;
         scratch.sphere.resize(p.len(), Sphere::default());
         scratch.motion.resize(p.len(), Motion::default());
-        let (bad, moved2) = p
-            .position
+        let (bad, moved2) = scratch
+            .sphere
             .par_iter_mut()
-            .zip(p.velocity.par_iter_mut())
-            .zip(p.omega.par_iter_mut())
-            .zip(scratch.sphere.par_iter_mut())
             .zip(scratch.motion.par_iter_mut())
             .enumerate()
             .with_min_len(2048)
-            .map(|(i, ((((x, v), w), s), m))| {
-                *v += force[i] * (h / mass[i]);
-                *w += torque[i] * (h / (0.4 * mass[i] * radius[i] * radius[i]));
-                *x += *v * dt;
-                (*s, *m) = packed(*x, radius[i], *v, mass[i], *w);
-                let ok = x.iter().all(|c| c.is_finite())
-                    && x.x >= lo.x
-                    && x.y >= lo.y
-                    && x.z >= lo.z
-                    && x.x <= hi.x
-                    && x.y <= hi.y
-                    && x.z <= hi.z;
-                let moved2 = reference.map_or(0.0, |r| (*x - r[i]).norm_squared());
-                (if ok { usize::MAX } else { i }, moved2)
+            .map(|(i, (s, m))| {
+                (*s, *m) = drifted(
+                    p.position[i],
+                    p.velocity[i],
+                    p.omega[i],
+                    &p.force[i],
+                    &p.torque[i],
+                    p.mass[i],
+                    p.radius[i],
+                    h,
+                    dt,
+                );
+                drift_check(i, &s.x, &domain, reference)
             })
-            .reduce(|| (usize::MAX, 0.0), |a, b| (a.0.min(b.0), a.1.max(b.1)));
-        self.scratch.hot_fresh = true;
-        let moved = reference.map(|_| moved2.sqrt());
-        if bad != usize::MAX {
-            let x = p.position[bad];
-            let v = p.velocity[bad];
-            let message = if x.iter().all(|c| c.is_finite()) {
-                format!(
-                    "particle {} left the domain at ({:.4}, {:.4}, {:.4}) m with speed {:.3} m/s (domain {:?}..{:?}); \
-                     an ejection usually means overlaps too large for the stiffness: reduce the time-step fraction, \
-                     or check the initial packing and the boundaries",
-                    p.id[bad],
-                    x.x,
-                    x.y,
-                    x.z,
-                    v.norm(),
-                    lo.as_slice(),
-                    hi.as_slice()
-                )
-            } else {
-                format!(
-                    "particle {} has a non-finite position or velocity: the time step is probably too large for the \
-                     contact stiffness (reduce the time-step fraction of the Rayleigh step)",
-                    p.id[bad]
-                )
-            };
-            return Err(Error::Simulation {
-                step: self.step_count,
-                time_s: self.time,
-                message,
-            });
+            .reduce(|| (usize::MAX, 0.0), merge_drift);
+        Predicted {
+            dt,
+            domain,
+            bad,
+            moved2: reference.map(|_| moved2),
         }
-        Ok(moved)
     }
 
-    /// Pair kernel, then per-particle gather with walls and meshes, then boundary records.
-    /// `dt_history` is the increment of the tangential springs (0 in setup); `gap` the
-    /// largest JKR cut-off gap.
-    /// `kick`: the closing half kick, applied in the gather once a particle's force is known.
-    fn compute_forces(&mut self, dt_history: f64, gap: f64, kick: Option<f64>) -> Result<()> {
+    /// The error of a drift that took a particle out of the domain or made it non-finite.
+    fn check_drift(&self, d: &Predicted) -> Result<()> {
+        if d.bad == usize::MAX {
+            return Ok(());
+        }
+        let (lo, hi) = d.domain;
+        let x = self.scratch.sphere[d.bad].x;
+        let v = self.scratch.motion[d.bad].v;
+        let id = self.particles.id[d.bad];
+        let message = if x.iter().all(|c| c.is_finite()) {
+            format!(
+                "particle {} left the domain at ({:.4}, {:.4}, {:.4}) m with speed {:.3} m/s (domain {:?}..{:?}); \
+                 an ejection usually means overlaps too large for the stiffness: reduce the time-step fraction, \
+                 or check the initial packing and the boundaries",
+                id,
+                x.x,
+                x.y,
+                x.z,
+                v.norm(),
+                lo.as_slice(),
+                hi.as_slice()
+            )
+        } else {
+            format!(
+                "particle {} has a non-finite position or velocity: the time step is probably too large for the \
+                 contact stiffness (reduce the time-step fraction of the Rayleigh step)",
+                id
+            )
+        };
+        Err(Error::Simulation {
+            step: self.step_count,
+            time_s: self.time,
+            message,
+        })
+    }
+
+    /// Pair kernel, then per-particle gather with walls and meshes, then boundary records,
+    /// for the state in the packed records. `dt_history` is the increment of the tangential
+    /// springs (0 in setup); `gap` the largest JKR cut-off gap. `integrate`: as soon as a
+    /// particle's force is known, the gather ends its step (closing half kick, the result
+    /// stored in the particles) and makes the next step's opening kick and drift.
+    fn compute_forces(&mut self, dt_history: f64, gap: f64, integrate: bool) -> Result<()> {
         if !self.pair_out.is_empty() {
             // Left by a checkpoint of the former layout: no longer used.
             self.pair_out = Vec::new();
@@ -481,30 +557,6 @@ impl Simulation {
             LawConstants::new(c, &PairFactors::new(c))
         }));
         let p = &self.particles;
-        // 1/|ω| once per particle (the rolling torque of every contact needs it); a step has
-        // it from the drift pass.
-        if !std::mem::take(&mut scratch.hot_fresh)
-            || scratch.sphere.len() != p.len()
-            || scratch.motion.len() != p.len()
-        {
-            scratch.sphere.resize(p.len(), Sphere::default());
-            scratch.motion.resize(p.len(), Motion::default());
-            scratch
-                .sphere
-                .par_iter_mut()
-                .zip(scratch.motion.par_iter_mut())
-                .enumerate()
-                .with_min_len(4096)
-                .for_each(|(i, (s, m))| {
-                    (*s, *m) = packed(
-                        p.position[i],
-                        p.radius[i],
-                        p.velocity[i],
-                        p.mass[i],
-                        p.omega[i],
-                    )
-                });
-        }
         let nl = &mut self.neighbors;
         nl.ensure_cross(p.len());
         scratch.shares.resize(nl.cross_count(), PairToJ::default());
@@ -545,7 +597,7 @@ impl Simulation {
         let p = &self.particles;
         if worst.0 > self.config.max_overlap_fraction {
             let (i, j) = (nl.pair_i[worst.1] as usize, nl.pair_j[worst.1] as usize);
-            let x = p.position[i];
+            let x = self.scratch.sphere[i].x;
             return Err(Error::Simulation {
                 step: self.step_count,
                 time_s: self.time,
@@ -563,84 +615,109 @@ impl Simulation {
             });
         }
 
-        // 2. Gather per particle: the row sums, then pairs as second particle, walls, meshes.
+        // 2. Gather per particle: the row sums, then pairs as second particle, walls, meshes;
+        // then (integrating) the closing half kick into the particles, and the next step's
+        // opening kick and drift into the packed records.
         let nl = &self.neighbors;
-        let shares = &self.scratch.shares;
-        let walls = &self.walls;
-        let meshes = &self.meshes;
+        let scratch = &mut self.scratch;
+        let shares = &scratch.shares;
+        let bounds = Boundaries {
+            materials,
+            walls: &self.walls,
+            meshes: &self.meshes,
+            nl,
+            dt: dt_history,
+            gap,
+        };
         let max_overlap = self.config.max_overlap_fraction;
+        let domain = (self.config.domain_min, self.config.domain_max);
+        let (h, dt) = (0.5 * dt_history, dt_history);
+        let n = self.particles.len();
         // Move the outputs out so the inputs can be borrowed alongside them.
-        let mut out_force = std::mem::take(&mut self.particles.force);
-        let mut out_torque = std::mem::take(&mut self.particles.torque);
-        let mut velocity = std::mem::take(&mut self.particles.velocity);
-        let mut omega = std::mem::take(&mut self.particles.omega);
+        let mut state = State {
+            position: std::mem::take(&mut self.particles.position),
+            velocity: std::mem::take(&mut self.particles.velocity),
+            omega: std::mem::take(&mut self.particles.omega),
+            force: std::mem::take(&mut self.particles.force),
+            torque: std::mem::take(&mut self.particles.torque),
+        };
         let p = &self.particles;
+        let reference = nl.reference_positions(n);
         // The old wall-slot counts stay readable during the gather (new ones go to a second
         // buffer): a particle with wall contacts a few places ahead has its slots prefetched,
         // since few particles have any and their slot arrays are cold.
         let old_count = std::mem::take(&mut self.slot_count);
-        let mut new_count = std::mem::take(&mut self.scratch.slot_count_next);
+        let mut new_count = std::mem::take(&mut scratch.slot_count_next);
         new_count.clear();
         new_count.resize(old_count.len(), 0);
         let slots_at = self.slots.as_ptr() as usize;
         const AHEAD: usize = 8;
-        let worst_wall = out_force
-            .par_iter_mut()
-            .zip(out_torque.par_iter_mut())
-            .zip(velocity.par_iter_mut())
-            .zip(omega.par_iter_mut())
-            .zip(self.slots.par_iter_mut())
-            .zip(new_count.par_iter_mut())
+        const CHUNK: usize = 512;
+        let report = state
+            .par_chunks_mut(CHUNK)
+            .zip(scratch.sphere.par_chunks_mut(CHUNK))
+            .zip(scratch.motion.par_chunks_mut(CHUNK))
+            .zip(self.slots.par_chunks_mut(CHUNK))
+            .zip(new_count.par_chunks_mut(CHUNK))
             .enumerate()
-            .with_min_len(512)
-            .map(|(i, (((((f, t), v), w), slots), new))| {
-                if old_count.get(i + AHEAD).is_some_and(|&c| c > 0) {
-                    let at = slots_at + (i + AHEAD) * std::mem::size_of::<[WallSlot; WALL_SLOTS]>();
-                    crate::dem::prefetch(at as *const u8);
-                }
-                *new = old_count[i];
-                let (mut force, mut torque) = add_second_shares(*f, *t, nl.cross_shares(i), shares);
-                let worst = boundary_contacts(
-                    i,
-                    p,
-                    *v,
-                    *w,
-                    materials,
-                    walls,
-                    meshes,
-                    nl,
-                    slots,
-                    new,
-                    &mut force,
-                    &mut torque,
-                    dt_history,
-                    gap,
-                );
-                *f = force;
-                *t = torque;
-                if let Some(h) = kick {
-                    let m = p.mass[i];
-                    *v += force * (h / m);
-                    *w += torque * (h / (0.4 * m * p.radius[i] * p.radius[i]));
-                }
-                (worst, i)
-            })
-            .reduce(
-                || (0.0, usize::MAX),
-                |a, b| {
-                    if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
-                        b
-                    } else {
-                        a
+            .map(|(c, ((((q, sphere), motion), slots), new))| {
+                // A plain loop per chunk: the report stays in registers.
+                let mut report = GatherReport::NONE;
+                for k in 0..sphere.len() {
+                    let i = c * CHUNK + k;
+                    if old_count.get(i + AHEAD).is_some_and(|&c| c > 0) {
+                        let at =
+                            slots_at + (i + AHEAD) * std::mem::size_of::<[WallSlot; WALL_SLOTS]>();
+                        crate::dem::prefetch(at as *const u8);
                     }
-                },
-            );
-        self.particles.force = out_force;
-        self.particles.torque = out_torque;
-        self.particles.velocity = velocity;
-        self.particles.omega = omega;
+                    new[k] = old_count[i];
+                    let (s, m) = (&mut sphere[k], &mut motion[k]);
+                    let (mut force, mut torque) =
+                        add_second_shares(q.f[k], q.t[k], nl.cross_shares(i), shares);
+                    let worst = bounds.contacts(
+                        i,
+                        s,
+                        m,
+                        p,
+                        &mut slots[k],
+                        &mut new[k],
+                        &mut force,
+                        &mut torque,
+                    );
+                    if worst > report.worst {
+                        (report.worst, report.worst_at) = (worst, i);
+                    }
+                    q.f[k] = force;
+                    q.t[k] = torque;
+                    if integrate {
+                        let (x, mass, r) = (s.x, m.m, s.r);
+                        let v = m.v + force * (h / mass);
+                        let w = m.w + torque * (h / (0.4 * mass * r * r));
+                        (q.x[k], q.v[k], q.w[k]) = (x, v, w);
+                        (*s, *m) = drifted(x, v, w, &force, &torque, mass, r, h, dt);
+                        let (bad, moved2) = drift_check(i, &s.x, &domain, reference);
+                        report.bad = report.bad.min(bad);
+                        report.moved2 = report.moved2.max(moved2);
+                    }
+                }
+                report
+            })
+            .reduce(|| GatherReport::NONE, GatherReport::merge);
+        let (worst_wall, bad, moved2) =
+            ((report.worst, report.worst_at), report.bad, report.moved2);
+        scratch.predicted = integrate.then(|| Predicted {
+            dt,
+            domain,
+            bad,
+            moved2: reference.map(|_| moved2),
+        });
+        self.particles.position = state.position;
+        self.particles.velocity = state.velocity;
+        self.particles.omega = state.omega;
+        self.particles.force = state.force;
+        self.particles.torque = state.torque;
         self.slot_count = new_count;
-        self.scratch.slot_count_next = old_count;
+        scratch.slot_count_next = old_count;
         if worst_wall.0 > max_overlap {
             let i = worst_wall.1;
             let x = self.particles.position[i];
@@ -709,6 +786,117 @@ fn morton(x: u64, y: u64, z: u64) -> u64 {
     spread(x) | spread(y) << 1 | spread(z) << 2
 }
 
+/// The particle arrays a gather writes, moved out of [`Particles`] so that the rest can be
+/// read alongside.
+struct State {
+    position: Vec<Vec3>,
+    velocity: Vec<Vec3>,
+    omega: Vec<Vec3>,
+    force: Vec<Vec3>,
+    torque: Vec<Vec3>,
+}
+
+/// Consecutive particles' entries of a [`State`].
+struct StateChunk<'a> {
+    x: &'a mut [Vec3],
+    v: &'a mut [Vec3],
+    w: &'a mut [Vec3],
+    f: &'a mut [Vec3],
+    t: &'a mut [Vec3],
+}
+
+impl State {
+    fn par_chunks_mut(&mut self, n: usize) -> impl IndexedParallelIterator<Item = StateChunk<'_>> {
+        self.position
+            .par_chunks_mut(n)
+            .zip(self.velocity.par_chunks_mut(n))
+            .zip(self.omega.par_chunks_mut(n))
+            .zip(self.force.par_chunks_mut(n))
+            .zip(self.torque.par_chunks_mut(n))
+            .map(|((((x, v), w), f), t)| StateChunk { x, v, w, f, t })
+    }
+}
+
+/// What a gather reports: the worst wall or mesh overlap ratio and its particle (the first
+/// on ties), and the drift check (see [`drift_check`]).
+#[derive(Clone, Copy)]
+struct GatherReport {
+    worst: f64,
+    worst_at: usize,
+    bad: usize,
+    moved2: f64,
+}
+
+impl GatherReport {
+    const NONE: Self = GatherReport {
+        worst: 0.0,
+        worst_at: usize::MAX,
+        bad: usize::MAX,
+        moved2: 0.0,
+    };
+
+    /// Reports of consecutive particle ranges, `a` before `b`.
+    fn merge(a: Self, b: Self) -> Self {
+        let (worst, worst_at) = if b.worst > a.worst {
+            (b.worst, b.worst_at)
+        } else {
+            (a.worst, a.worst_at)
+        };
+        GatherReport {
+            worst,
+            worst_at,
+            bad: a.bad.min(b.bad),
+            moved2: a.moved2.max(b.moved2),
+        }
+    }
+}
+
+/// Opening half kick and drift of one particle, as packed records: v + F/m · h,
+/// ω + T/I · h, x + v · dt (also 1/|ω| for the rolling torques).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn drifted(
+    x: Vec3,
+    v: Vec3,
+    w: Vec3,
+    force: &Vec3,
+    torque: &Vec3,
+    mass: f64,
+    radius: f64,
+    h: f64,
+    dt: f64,
+) -> (Sphere, Motion) {
+    let v = v + force * (h / mass);
+    let w = w + torque * (h / (0.4 * mass * radius * radius));
+    let x = x + v * dt;
+    packed(x, radius, v, mass, w)
+}
+
+/// Whether particle `i`, drifted to `x`, is finite and inside the domain (`usize::MAX` if so,
+/// else `i`), and its squared displacement since the neighbour build.
+#[inline(always)]
+fn drift_check(
+    i: usize,
+    x: &Vec3,
+    (lo, hi): &(Vec3, Vec3),
+    reference: Option<&[Vec3]>,
+) -> (usize, f64) {
+    let ok = x.iter().all(|c| c.is_finite())
+        && x.x >= lo.x
+        && x.y >= lo.y
+        && x.z >= lo.z
+        && x.x <= hi.x
+        && x.y <= hi.y
+        && x.z <= hi.z;
+    let moved2 = reference.map_or(0.0, |r| (*x - r[i]).norm_squared());
+    (if ok { usize::MAX } else { i }, moved2)
+}
+
+/// Combines two [`drift_check`] results: the first bad particle, the largest displacement.
+fn merge_drift(a: (usize, f64), b: (usize, f64)) -> (usize, f64) {
+    (a.0.min(b.0), a.1.max(b.1))
+}
+
 /// Adds the shares a particle receives as the second of its block-crossing pairs, in pair
 /// order. Kept out of line so the sums stay in registers (inlined into the gather they were
 /// spilled).
@@ -738,146 +926,173 @@ struct Touch {
     material: u16,
 }
 
-/// Wall and mesh contacts of particle `i`: finds them (one per smooth surface), carries
-/// histories, adds forces to `force`/`torque`, records the reaction in `slots`. Returns the
-/// worst overlap ratio.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn boundary_contacts(
-    i: usize,
-    p: &Particles,
-    velocity: Vec3,
-    omega: Vec3,
-    materials: &MaterialSet,
-    walls: &[PlaneWall],
-    meshes: &[MovingMesh],
-    nl: &NeighborList,
-    slots: &mut [WallSlot; WALL_SLOTS],
-    count: &mut u8,
-    force: &mut Vec3,
-    torque: &mut Vec3,
+/// What wall and mesh contacts read besides the particle.
+struct Boundaries<'a> {
+    materials: &'a MaterialSet,
+    walls: &'a [PlaneWall],
+    meshes: &'a [MovingMesh],
+    nl: &'a NeighborList,
+    /// Increment of the tangential springs, s.
     dt: f64,
+    /// Largest JKR cut-off gap, m.
     gap: f64,
-) -> f64 {
-    let x = p.position[i];
-    let r = p.radius[i];
-    let mat = p.material[i] as usize;
-    // Attraction may act across a small gap: look a little beyond touching.
-    let range = r + gap;
-    let cands = nl.triangles(i);
-    if *count == 0
-        && cands.is_empty()
-        && walls
-            .iter()
-            .all(|wall| (x - wall.point).dot(&wall.normal) >= range)
-    {
-        // Nothing near and nothing remembered: the common case inside a bed.
-        return 0.0;
-    }
-    let mut touches: [Option<Touch>; 16] = [None; 16];
-    let mut nt = 0usize;
-    for (w, wall) in walls.iter().enumerate() {
-        let dist = (x - wall.point).dot(&wall.normal);
-        if dist < range && nt < touches.len() {
-            touches[nt] = Some(Touch {
-                key: PLANE | w as u64,
-                point: x - wall.normal * dist,
-                dist,
-                face: true,
-                velocity: Vec3::zeros(),
-                material: wall.material,
-            });
-            nt += 1;
+}
+
+impl Boundaries<'_> {
+    /// Wall and mesh contacts of particle `q.i`: finds them (one per smooth surface),
+    /// carries histories, adds forces to `force`/`torque`, records the reaction in
+    /// `slots`. Returns the worst overlap ratio. The common case (nothing near, nothing
+    /// remembered) is decided inline; the rest is out of line so the gather stays small.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn contacts(
+        &self,
+        i: usize,
+        s: &Sphere,
+        m: &Motion,
+        p: &Particles,
+        slots: &mut [WallSlot; WALL_SLOTS],
+        count: &mut u8,
+        force: &mut Vec3,
+        torque: &mut Vec3,
+    ) -> f64 {
+        // Attraction may act across a small gap: look a little beyond touching.
+        let range = s.r + self.gap;
+        if *count == 0
+            && self.nl.triangles(i).is_empty()
+            && self
+                .walls
+                .iter()
+                .all(|wall| (s.x - wall.point).dot(&wall.normal) >= range)
+        {
+            return 0.0;
         }
+        self.contacts_near(i, s, m, p, slots, count, force, torque)
     }
-    let mut start = 0;
-    while start < cands.len() {
-        // One mesh at a time: a smooth surface gives one contact per local distance minimum.
-        let mesh_id = cands[start].mesh;
-        let mut end = start;
-        while end < cands.len() && cands[end].mesh == mesh_id {
-            end += 1;
-        }
-        let mesh = &meshes[mesh_id as usize];
-        let first = nt;
-        for c in &cands[start..end] {
-            let [a, b, cc] = mesh.mesh.corners(c.triangle as usize);
-            let (q, face) = closest_point_on_triangle(&x, &a, &b, &cc);
-            let dist = (x - q).norm();
+
+    /// [`Boundaries::contacts`] of a particle near a boundary or with contacts remembered.
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    fn contacts_near(
+        &self,
+        i: usize,
+        s: &Sphere,
+        m: &Motion,
+        p: &Particles,
+        slots: &mut [WallSlot; WALL_SLOTS],
+        count: &mut u8,
+        force: &mut Vec3,
+        torque: &mut Vec3,
+    ) -> f64 {
+        let (x, r, velocity, omega) = (s.x, s.r, m.v, m.w);
+        let mat = p.material[i] as usize;
+        let range = r + self.gap;
+        let cands = self.nl.triangles(i);
+        let mut touches: [Option<Touch>; 16] = [None; 16];
+        let mut nt = 0usize;
+        for (w, wall) in self.walls.iter().enumerate() {
+            let dist = (x - wall.point).dot(&wall.normal);
             if dist < range && nt < touches.len() {
                 touches[nt] = Some(Touch {
-                    key: ((mesh_id as u64) << 32) | c.triangle as u64,
-                    point: q,
+                    key: PLANE | w as u64,
+                    point: x - wall.normal * dist,
                     dist,
-                    face,
-                    velocity: mesh.velocity(),
-                    material: mesh.material,
+                    face: true,
+                    velocity: Vec3::zeros(),
+                    material: wall.material,
                 });
                 nt += 1;
             }
         }
-        dedupe_mesh_touches(&mut touches[first..nt], mesh, r);
-        start = end;
-    }
-
-    // Carry histories: same key first, else inherit from a vanished contact on the same mesh
-    // (a particle sliding across a shared edge keeps its spring).
-    // Slots past `count` are empty: only the used ones are copied (the slot arrays are cold).
-    let old_n = *count as usize;
-    let mut old = [EMPTY; WALL_SLOTS];
-    old[..old_n].copy_from_slice(&slots[..old_n]);
-    let mut used = [false; WALL_SLOTS];
-    let mut new_n = 0usize;
-    let mut worst: f64 = 0.0;
-    for t in touches[..nt].iter().flatten() {
-        let mut hist = Vec3::zeros();
-        if let Some(k) = (0..old_n).find(|&k| !used[k] && old[k].key == t.key) {
-            used[k] = true;
-            hist = old[k].history;
-        } else if t.key & PLANE == 0
-            && let Some(k) = (0..old_n).find(|&k| {
-                !used[k]
-                    && old[k].key & PLANE == 0
-                    && old[k].key >> 32 == t.key >> 32
-                    && !touches[..nt].iter().flatten().any(|u| u.key == old[k].key)
-            })
-        {
-            used[k] = true;
-            hist = old[k].history;
+        let mut start = 0;
+        while start < cands.len() {
+            // One mesh at a time: a smooth surface gives one contact per local distance minimum.
+            let mesh_id = cands[start].mesh;
+            let mut end = start;
+            while end < cands.len() && cands[end].mesh == mesh_id {
+                end += 1;
+            }
+            let mesh = &self.meshes[mesh_id as usize];
+            let first = nt;
+            for c in &cands[start..end] {
+                let [a, b, cc] = mesh.mesh.corners(c.triangle as usize);
+                let (q, face) = closest_point_on_triangle(&x, &a, &b, &cc);
+                let dist = (x - q).norm();
+                if dist < range && nt < touches.len() {
+                    touches[nt] = Some(Touch {
+                        key: ((mesh_id as u64) << 32) | c.triangle as u64,
+                        point: q,
+                        dist,
+                        face,
+                        velocity: mesh.velocity(),
+                        material: mesh.material,
+                    });
+                    nt += 1;
+                }
+            }
+            dedupe_mesh_touches(&mut touches[first..nt], mesh, r);
+            start = end;
         }
-        let n = (x - t.point) / t.dist.max(1e-300);
-        let delta = r - t.dist;
-        let arm = t.dist;
-        let v_rel = velocity - (omega * arm).cross(&n) - t.velocity;
-        let g = ContactGeometry {
-            overlap: delta,
-            normal: n,
-            relative_velocity: v_rel,
-            r_star: r,
-            m_star: p.mass[i],
-        };
-        let k = materials.constants(mat, t.material as usize);
-        if let Some(c) = contact::pair_force(k, &g, &mut hist, dt) {
-            *force += c.force;
-            *torque += -n.cross(&c.tangential) * arm
-                + rolling_torque(k.rolling_friction, c.repulsive_normal, arm, &omega);
-            worst = worst.max(delta / r);
-            if new_n < WALL_SLOTS {
-                slots[new_n] = WallSlot {
-                    key: t.key,
-                    history: hist,
-                    force: -c.force,
-                    point: t.point,
-                };
-                new_n += 1;
+
+        // Carry histories: same key first, else inherit from a vanished contact on the same mesh
+        // (a particle sliding across a shared edge keeps its spring).
+        // Slots past `count` are empty: only the used ones are copied (the slot arrays are cold).
+        let old_n = *count as usize;
+        let mut old = [EMPTY; WALL_SLOTS];
+        old[..old_n].copy_from_slice(&slots[..old_n]);
+        let mut used = [false; WALL_SLOTS];
+        let mut new_n = 0usize;
+        let mut worst: f64 = 0.0;
+        for t in touches[..nt].iter().flatten() {
+            let mut hist = Vec3::zeros();
+            if let Some(k) = (0..old_n).find(|&k| !used[k] && old[k].key == t.key) {
+                used[k] = true;
+                hist = old[k].history;
+            } else if t.key & PLANE == 0
+                && let Some(k) = (0..old_n).find(|&k| {
+                    !used[k]
+                        && old[k].key & PLANE == 0
+                        && old[k].key >> 32 == t.key >> 32
+                        && !touches[..nt].iter().flatten().any(|u| u.key == old[k].key)
+                })
+            {
+                used[k] = true;
+                hist = old[k].history;
+            }
+            let n = (x - t.point) / t.dist.max(1e-300);
+            let delta = r - t.dist;
+            let arm = t.dist;
+            let v_rel = velocity - (omega * arm).cross(&n) - t.velocity;
+            let g = ContactGeometry {
+                overlap: delta,
+                normal: n,
+                relative_velocity: v_rel,
+                r_star: r,
+                m_star: p.mass[i],
+            };
+            let k = self.materials.constants(mat, t.material as usize);
+            if let Some(c) = contact::pair_force(k, &g, &mut hist, self.dt) {
+                *force += c.force;
+                *torque += -n.cross(&c.tangential) * arm
+                    + rolling_torque(k.rolling_friction, c.repulsive_normal, arm, &omega);
+                worst = worst.max(delta / r);
+                if new_n < WALL_SLOTS {
+                    slots[new_n] = WallSlot {
+                        key: t.key,
+                        history: hist,
+                        force: -c.force,
+                        point: t.point,
+                    };
+                    new_n += 1;
+                }
             }
         }
+        for s in slots.iter_mut().take(old_n).skip(new_n) {
+            *s = EMPTY;
+        }
+        *count = new_n as u8;
+        worst
     }
-    for s in slots.iter_mut().take(old_n).skip(new_n) {
-        *s = EMPTY;
-    }
-    *count = new_n as u8;
-    worst
 }
 
 /// Keeps one contact per local distance minimum of one mesh. An edge or vertex point q is

@@ -47,7 +47,7 @@ pub fn settled_bed(
     let path = cache_path(cache_dir, particles, seed);
     if path.exists() {
         match Simulation::load_checkpoint(&path) {
-            Ok(sim) if sim.particles.len() == particles => return Ok(sim),
+            Ok(sim) if sim.particles().len() == particles => return Ok(sim),
             _ => eprintln!(
                 "warning: {} is unreadable or stale; preparing the bed again",
                 path.display()
@@ -76,12 +76,12 @@ pub fn settled_bed(
         });
     }
     // Settle until the mean speed is below 5 mm/s, or 1 s of simulated time.
-    let mass = sim.particles.mass.iter().sum::<f64>() / particles as f64;
+    let mass = sim.particles().mass.iter().sum::<f64>() / particles as f64;
     let ke_rest = 0.5 * mass * 0.005f64.powi(2) * particles as f64;
     let chunk = (0.01 / sim.config.time_step).ceil() as u64;
     while sim.time < 1.0 {
         sim.run(chunk)?;
-        let ke = sim.particles.kinetic_energy();
+        let ke = sim.particles().kinetic_energy();
         progress(sim.time, ke / particles as f64);
         if sim.time > 0.15 && ke < ke_rest {
             break;
@@ -171,9 +171,9 @@ pub fn bed_from_dump(model: &SoilModel, path: &Path) -> Result<Simulation> {
     rows.sort_by(|p, q| p[0].total_cmp(&q[0]));
     for r in &rows {
         let i = sim.add_particle(Vec3::new(r[2], r[3], r[4]), r[1], 0, 0)?;
-        sim.particles.velocity[i] = Vec3::new(r[5], r[6], r[7]);
+        sim.particles_mut().velocity[i] = Vec3::new(r[5], r[6], r[7]);
     }
-    if sim.particles.is_empty() {
+    if sim.particles().is_empty() {
         return Err(bad("the dump holds no atoms".into()));
     }
     // The dump lists spheres in pouring order, scattered in space; LIGGGHTS itself re-sorts
@@ -194,9 +194,9 @@ pub fn add_plate(sim: &mut Simulation, steel: usize) -> Result<()> {
     let x0 = lo_b.x + 0.2 * (hi_b.x - lo_b.x);
     let lo = Vec3::new(x0, lo_b.y + 0.25 * ly, top - 0.06);
     let hi = Vec3::new(x0 + 0.01, lo_b.y + 0.75 * ly, top + 0.05);
-    let r = sim.particles.radius_range().1;
+    let r = sim.particles().radius_range().1;
     let keep: Vec<bool> = sim
-        .particles
+        .particles()
         .position
         .iter()
         .map(|p| {
@@ -221,7 +221,7 @@ pub fn add_plate(sim: &mut Simulation, steel: usize) -> Result<()> {
 fn bed_extent(sim: &Simulation) -> (Vec3, Vec3) {
     let mut lo = Vec3::repeat(f64::INFINITY);
     let mut hi = Vec3::repeat(f64::NEG_INFINITY);
-    for p in &sim.particles.position {
+    for p in &sim.particles().position {
         lo = lo.inf(p);
         hi = hi.sup(p);
     }
@@ -279,17 +279,17 @@ pub fn time_steps(
         sim.run(steps)?;
         let wall = t.elapsed().as_secs_f64();
         Ok(BenchResult {
-            particles: sim.particles.len(),
+            particles: sim.particles().len(),
             threads,
             steps,
             wall_s: wall,
-            particle_steps_per_s: sim.particles.len() as f64 * steps as f64 / wall,
+            particle_steps_per_s: sim.particles().len() as f64 * steps as f64 / wall,
             model: model.into(),
             case: case.into(),
             bed: bed.into(),
             neighbor_builds: sim.neighbor_builds() - builds,
-            pairs_per_particle: sim.neighbor_pairs() as f64 / sim.particles.len() as f64,
-            contacts_per_particle: sim.pairs_in_contact() as f64 / sim.particles.len() as f64,
+            pairs_per_particle: sim.neighbor_pairs() as f64 / sim.particles().len() as f64,
+            contacts_per_particle: sim.pairs_in_contact() as f64 / sim.particles().len() as f64,
         })
     })
 }

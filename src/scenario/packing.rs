@@ -190,7 +190,7 @@ pub fn fill_random(
         )
     };
     let mut grid: HashMap<(i64, i64, i64), Vec<(Vec3, f64)>> = HashMap::new();
-    for (p, &r) in sim.particles.position.iter().zip(&sim.particles.radius) {
+    for (p, &r) in sim.particles().position.iter().zip(&sim.particles().radius) {
         if (0..3).all(|c| p[c] > lo[c] - 2.0 * r_max && p[c] < hi[c] + 2.0 * r_max) {
             grid.entry(key(p)).or_default().push((*p, r));
         }

@@ -75,7 +75,7 @@ fn run_impact(sim: &mut Simulation, overlap: impl Fn(&Simulation) -> f64) -> Res
             started = true;
             steps_in += 1;
             max_overlap = max_overlap.max(d);
-            max_force = max_force.max(sim.particles.force[0].norm());
+            max_force = max_force.max(sim.particles().force[0].norm());
         } else if started {
             break;
         }
@@ -84,8 +84,8 @@ fn run_impact(sim: &mut Simulation, overlap: impl Fn(&Simulation) -> f64) -> Res
         max_overlap,
         max_force,
         duration: steps_in as f64 * dt,
-        velocity: sim.particles.velocity[0],
-        omega: sim.particles.omega[0],
+        velocity: sim.particles().velocity[0],
+        omega: sim.particles().omega[0],
     })
 }
 
@@ -101,10 +101,10 @@ pub(crate) fn sphere_on_wall(
     let mut sim = system(vec![m, rigid()], c, dt, 10.0 * r + 1.0)?;
     sim.add_particle(Vec3::new(0.0, 0.0, r * 1.0001), r, 0, 0)?;
     sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::z(), 1));
-    sim.particles.velocity[0] = v;
-    sim.particles.omega[0] = w;
+    sim.particles_mut().velocity[0] = v;
+    sim.particles_mut().omega[0] = w;
     run_impact(&mut sim, |s| {
-        s.particles.radius[0] - s.particles.position[0].z
+        s.particles().radius[0] - s.particles().position[0].z
     })
 }
 
@@ -124,13 +124,13 @@ pub(crate) fn sphere_on_sphere(
     let gap = 1e-4 * r0.min(r1);
     sim.add_particle(Vec3::new(-r0 - gap / 2.0, 0.0, 0.0), r0, 0, 0)?;
     sim.add_particle(Vec3::new(r1 + gap / 2.0, 0.0, 0.0), r1, 1, 0)?;
-    sim.particles.velocity[0] = v[0];
-    sim.particles.velocity[1] = v[1];
-    sim.particles.omega[0] = w[0];
-    sim.particles.omega[1] = w[1];
+    sim.particles_mut().velocity[0] = v[0];
+    sim.particles_mut().velocity[1] = v[1];
+    sim.particles_mut().omega[0] = w[0];
+    sim.particles_mut().omega[1] = w[1];
     run_impact(&mut sim, |s| {
-        s.particles.radius[0] + s.particles.radius[1]
-            - (s.particles.position[0] - s.particles.position[1]).norm()
+        s.particles().radius[0] + s.particles().radius[1]
+            - (s.particles().position[0] - s.particles().position[1]).norm()
     })
 }
 

@@ -103,17 +103,17 @@ fn rolling_deceleration() -> Result<CaseResult> {
     sim.add_particle(Vec3::new(0.0, 0.0, r - delta), r, 0, 0)?;
     sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::z(), 0));
     let v0 = 0.5;
-    sim.particles.velocity[0] = Vec3::new(v0, 0.0, 0.0);
-    sim.particles.omega[0] = Vec3::new(0.0, v0 / (r - delta), 0.0);
+    sim.particles_mut().velocity[0] = Vec3::new(v0, 0.0, 0.0);
+    sim.particles_mut().omega[0] = Vec3::new(0.0, v0 / (r - delta), 0.0);
     let (t1, t2) = (0.02, 0.2);
     let mut v1 = 0.0;
     while sim.time < t2 {
         sim.step()?;
         if v1 == 0.0 && sim.time >= t1 {
-            v1 = sim.particles.velocity[0].x;
+            v1 = sim.particles().velocity[0].x;
         }
     }
-    let a = (v1 - sim.particles.velocity[0].x) / (sim.time - t1);
+    let a = (v1 - sim.particles().velocity[0].x) / (sim.time - t1);
     Ok(CaseResult::new(
         "rolling friction deceleration (m/s^2)",
         5.0 / 7.0 * mu_r * g,
@@ -172,7 +172,7 @@ fn column_weight() -> Result<CaseResult> {
                 ) + jitter;
                 let radius = r * rng.random_range(0.95..1.0);
                 let id = sim.add_particle(pos, radius, 0, 0)?;
-                weight += sim.particles.mass[id] * 9.81;
+                weight += sim.particles().mass[id] * 9.81;
             }
         }
     }

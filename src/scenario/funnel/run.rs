@@ -475,7 +475,7 @@ pub fn run_funnel(
         sim.run(chunk)?;
         // Off the plate's edge: gone (a real plate would let them fall).
         let keep: Vec<bool> = sim
-            .particles
+            .particles()
             .position
             .iter()
             .map(|p| p.x.hypot(p.y) <= plate_radius)
@@ -485,8 +485,8 @@ pub fn run_funnel(
             sim.retain_particles(&keep)?;
             fell_off += gone;
         }
-        let n = sim.particles.len().max(1);
-        ke = sim.particles.kinetic_energy() / n as f64;
+        let n = sim.particles().len().max(1);
+        ke = sim.particles().kinetic_energy() / n as f64;
         progress(sim.time, ke);
         let in_funnel = count_in_funnel(&sim, &geometry);
         if sim.time >= spec.min_time_s
@@ -500,7 +500,7 @@ pub fn run_funnel(
     }
     let wall_s = start.elapsed().as_secs_f64();
 
-    let p = &sim.particles;
+    let p = &sim.particles();
     let positions: Vec<[f64; 3]> = p.position.iter().map(|x| [x.x, x.y, x.z]).collect();
     let in_funnel_mask: Vec<bool> = p.position.iter().map(|x| geometry.is_inside(x)).collect();
     let in_heap: Vec<bool> = p
@@ -637,7 +637,7 @@ fn build_simulation(
 }
 
 fn count_in_funnel(sim: &Simulation, geometry: &FunnelGeometry) -> usize {
-    sim.particles
+    sim.particles()
         .position
         .iter()
         .filter(|p| geometry.is_inside(p))

@@ -281,7 +281,7 @@ pub fn prepare_bed(
     // Surface: the median of the column tops (the last piston left it flat); particles
     // lying wholly above it (strays) go, and the bed is shifted so that the surface is z = 0.
     let surface = median_column_top(&sim, 4.0 * r);
-    let p = &sim.particles;
+    let p = &sim.particles();
     let keep: Vec<bool> = (0..p.len())
         .map(|i| p.position[i].z - p.radius[i] <= surface)
         .collect();
@@ -291,7 +291,7 @@ pub fn prepare_bed(
     sim.sort_spatially();
     let surface = median_column_top(&sim, 4.0 * r);
     let shift = Vec3::new(0.0, 0.0, -surface);
-    for p in &mut sim.particles.position {
+    for p in &mut sim.particles_mut().position {
         *p += shift;
     }
     for wall in &mut sim.walls {
@@ -303,14 +303,14 @@ pub fn prepare_bed(
 
     // Marker columns in the plough layer, on a grid.
     let spacing = spec.preset.marker_spacing_mm * 1e-3;
-    for i in 0..sim.particles.len() {
-        let p = sim.particles.position[i];
+    for i in 0..sim.particles().len() {
+        let p = sim.particles().position[i];
         let near = |c: f64| {
             let m = (c / spacing).round() * spacing;
             (c - m).abs() < r
         };
-        if layer_of(sim.particles.tag[i]) == 0 && near(p.x) && near(p.y) && p.x > spacing * 0.5 {
-            sim.particles.tag[i] |= MARKER_BIT;
+        if layer_of(sim.particles().tag[i]) == 0 && near(p.x) && near(p.y) && p.x > spacing * 0.5 {
+            sim.particles_mut().tag[i] |= MARKER_BIT;
         }
     }
 
@@ -355,15 +355,15 @@ fn settle(
     min_t: f64,
     progress: &mut dyn FnMut(f64, f64),
 ) -> Result<()> {
-    let n = sim.particles.len().max(1) as f64;
-    let mass = sim.particles.mass.iter().sum::<f64>() / n;
+    let n = sim.particles().len().max(1) as f64;
+    let mass = sim.particles().mass.iter().sum::<f64>() / n;
     let ke_rest = 0.5 * mass * 0.005f64.powi(2) * n;
     let chunk = (0.01 / sim.config.time_step).ceil() as u64;
     let t_end = sim.time + max_t;
     let t_min = sim.time + min_t.min(max_t);
     while sim.time < t_end {
         sim.run(chunk)?;
-        let ke = sim.particles.kinetic_energy();
+        let ke = sim.particles().kinetic_energy();
         progress(sim.time, ke / n);
         if sim.time > t_min && ke < ke_rest {
             break;
@@ -387,14 +387,14 @@ fn compact_layer(
     (lubricated, materials): (&MaterialSet, &MaterialSet),
     progress: &mut dyn FnMut(f64, f64),
 ) -> Result<f64> {
-    let layer_mass: f64 = (0..sim.particles.len())
-        .filter(|&i| layer_of(sim.particles.tag[i]) as usize == k)
-        .map(|i| sim.particles.mass[i])
+    let layer_mass: f64 = (0..sim.particles().len())
+        .filter(|&i| layer_of(sim.particles().tag[i]) as usize == k)
+        .map(|i| sim.particles().mass[i])
         .sum();
     let Some(top) = highest_top(sim) else {
         return Ok(0.0);
     };
-    let cell = 4.0 * sim.particles.radius.iter().copied().fold(0.0, f64::max);
+    let cell = 4.0 * sim.particles().radius.iter().copied().fold(0.0, f64::max);
     // The layer's own top, capped by the piston; the layer below keeps its top.
     let bottom = layer_top(sim, k + 1, cell).unwrap_or(floor_z);
     let density = |sim: &Simulation, ceiling: f64| {
@@ -421,7 +421,7 @@ fn compact_layer(
         }
         progress(
             sim.time,
-            sim.particles.kinetic_energy() / sim.particles.len() as f64,
+            sim.particles().kinetic_energy() / sim.particles().len() as f64,
         );
         if density(sim, z) >= target
             || sim.walls[piston].force.z.abs() > MAX_COMPACTION_PRESSURE_PA * area
@@ -453,10 +453,10 @@ fn compact_layer(
 
 /// Top of the highest particle, m.
 fn highest_top(sim: &Simulation) -> Option<f64> {
-    sim.particles
+    sim.particles()
         .position
         .iter()
-        .zip(&sim.particles.radius)
+        .zip(&sim.particles().radius)
         .map(|(p, r)| p.z + r)
         .max_by(|a, b| a.total_cmp(b))
 }
@@ -476,7 +476,7 @@ fn median_column_top(sim: &Simulation, cell: f64) -> f64 {
 
 fn column_tops(sim: &Simulation, cell: f64, select: impl Fn(u32) -> bool) -> Option<f64> {
     use std::collections::HashMap;
-    let p = &sim.particles;
+    let p = &sim.particles();
     let mut tops: HashMap<(i64, i64), f64> = HashMap::new();
     for i in 0..p.len() {
         if !select(p.tag[i]) {
@@ -503,10 +503,10 @@ fn layer_report(
     let nl = model.layers.len();
     let mut mass = vec![0.0; nl];
     let mut count = vec![0; nl];
-    for i in 0..sim.particles.len() {
-        let k = layer_of(sim.particles.tag[i]) as usize;
+    for i in 0..sim.particles().len() {
+        let k = layer_of(sim.particles().tag[i]) as usize;
         if k < nl {
-            mass[k] += sim.particles.mass[i];
+            mass[k] += sim.particles().mass[i];
             count[k] += 1;
         }
     }
@@ -546,8 +546,11 @@ mod tests {
         assert_eq!(saved.layers_done, 3);
         // Every layer is in the checkpoint: the resumed run only trims, tags and reports.
         let resumed = prepare_bed(&spec, 3, Some(&partial), |_, _| {}).unwrap();
-        assert_eq!(resumed.sim.particles.position, fresh.sim.particles.position);
-        assert_eq!(resumed.sim.particles.tag, fresh.sim.particles.tag);
+        assert_eq!(
+            resumed.sim.particles().position,
+            fresh.sim.particles().position
+        );
+        assert_eq!(resumed.sim.particles().tag, fresh.sim.particles().tag);
         assert_eq!(resumed.bed_depth_m, fresh.bed_depth_m);
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -48,7 +48,7 @@ impl VtkSeriesWriter {
 
 /// Particles as a `.vtp` with radius, velocity, layer and marker arrays.
 pub fn write_particles(path: &Path, sim: &Simulation) -> Result<()> {
-    let p = &sim.particles;
+    let p = &sim.particles();
     let points: Vec<[f64; 3]> = p.position.iter().map(|v| (*v).into()).collect();
     write_points_vtp(
         path,
@@ -129,7 +129,7 @@ pub fn write_till_outputs(dir: &Path, o: &TillOutcome) -> Result<()> {
         ],
         Some((o.window.t0_s, o.window.t1_s)),
     )?;
-    let p = &o.sim.particles;
+    let p = &o.sim.particles();
     let layers: Vec<u8> = p.tag.iter().map(|&t| layer_of(t).min(2)).collect();
     let mk = markers(&o.sim);
     cross_section_png(

@@ -329,7 +329,7 @@ pub fn run_tool_pass(
 
     // Disturbance on slabs the tool has fully passed, clear of the entry.
     let sim = state.sim;
-    let before: Vec<Vec3> = bed.sim.particles.position.clone();
+    let before: Vec<Vec3> = bed.sim.particles().position.clone();
     let tip_x = sim.meshes[tool_index].torque_reference.x;
     let d = 2.0 * bed.spec.radius();
     let x_a = (k.length_x + 2.0 * d).max(0.25 * bed.spec.length());
@@ -362,15 +362,15 @@ pub fn run_tool_pass(
     );
     // Only particles that existed in the bed are compared (none are created or removed).
     let layers: Vec<u8> = sim
-        .particles
+        .particles()
         .tag
         .iter()
         .map(|&t| layer_of(t).min(2))
         .collect();
     let disturbance = disturbance_metrics(
         &before,
-        &sim.particles.position,
-        &sim.particles.radius,
+        &sim.particles().position,
+        &sim.particles().radius,
         &layers,
         &dcfg,
     )?;
@@ -400,7 +400,7 @@ pub fn run_tool_pass(
         apd_mm2: m.apd_m2 * 1e6,
         preset: bed.spec.name.clone(),
         seed: bed.seed,
-        particles: sim.particles.len(),
+        particles: sim.particles().len(),
         steps: sim.step_count,
         sim_time_s: sim.time,
         wall_s,
@@ -420,7 +420,7 @@ pub fn run_tool_pass(
 
 /// Marker flags of the particles (plough-layer marker columns).
 pub fn markers(sim: &Simulation) -> Vec<bool> {
-    sim.particles
+    sim.particles()
         .tag
         .iter()
         .map(|&t| t & MARKER_BIT != 0)

@@ -188,7 +188,7 @@ impl<'a> Evaluator<'a> {
             "{}|{preset}|{}|{}|{:016x}",
             bed.spec.name,
             bed.seed,
-            bed.sim.particles.len(),
+            bed.sim.particles().len(),
             bed.settle_time_s.to_bits()
         ));
         Ok(Evaluator {
