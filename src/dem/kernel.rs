@@ -230,6 +230,21 @@ struct BatchIn {
     sqrt_st_over_sn: Col,
 }
 
+/// What the first stage of the batched law leaves for the second: geometry and contact
+/// radius of each contact.
+struct BatchMid {
+    normal: Col3,
+    overlap: Col,
+    relative_velocity: Col3,
+    r_star: Col,
+    m_star: Col,
+    arm_i: Col,
+    arm_j: Col,
+    a: Col,
+    x: Col,
+    ok: [bool; BATCH],
+}
+
 /// The outputs of a batch; `scalar[k]`: evaluate contact k again with the scalar law.
 struct BatchOut {
     force: Col3,
@@ -254,6 +269,7 @@ pub(crate) struct Batch {
     any_jkr: bool,
     any_hertz: bool,
     input: BatchIn,
+    mid: BatchMid,
     out: BatchOut,
 }
 
@@ -293,6 +309,18 @@ impl Batch {
                 sqrt_4_pi_gamma_over_e: Z,
                 sqrt_pi_gamma_e: Z,
                 sqrt_st_over_sn: Z,
+            },
+            mid: BatchMid {
+                normal: Z3,
+                overlap: Z,
+                relative_velocity: Z3,
+                r_star: Z,
+                m_star: Z,
+                arm_i: Z,
+                arm_j: Z,
+                a: Z,
+                x: Z,
+                ok: [false; BATCH],
             },
             out: BatchOut {
                 force: Z3,
@@ -340,9 +368,15 @@ impl Batch {
         if self.law[..n].iter().all(|&l| l == first) {
             let law = &laws[first as usize];
             match (self.any_jkr, self.any_hertz) {
-                (true, false) => evaluate::<JKR, true>(&self.input, law, &mut self.out, n, dt),
-                (false, _) => evaluate::<HERTZ, true>(&self.input, law, &mut self.out, n, dt),
-                (true, true) => evaluate::<MIXED, true>(&self.input, law, &mut self.out, n, dt),
+                (true, false) => {
+                    evaluate::<JKR, true>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
+                }
+                (false, _) => {
+                    evaluate::<HERTZ, true>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
+                }
+                (true, true) => {
+                    evaluate::<MIXED, true>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
+                }
             }
             return;
         }
@@ -361,9 +395,15 @@ impl Batch {
         }
         let law = &laws[first as usize];
         match (self.any_jkr, self.any_hertz) {
-            (true, false) => evaluate::<JKR, false>(&self.input, law, &mut self.out, n, dt),
-            (false, _) => evaluate::<HERTZ, false>(&self.input, law, &mut self.out, n, dt),
-            (true, true) => evaluate::<MIXED, false>(&self.input, law, &mut self.out, n, dt),
+            (true, false) => {
+                evaluate::<JKR, false>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
+            }
+            (false, _) => {
+                evaluate::<HERTZ, false>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
+            }
+            (true, true) => {
+                evaluate::<MIXED, false>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
+            }
         }
     }
 }
@@ -418,17 +458,29 @@ const MIXED: u8 = 2;
 
 /// The law over a whole batch, branch-free (sliding and the slow cube root are flagged).
 /// `UNIFORM`: every contact's law is `law`; otherwise each reads its own from the columns.
+/// Two loops, geometry and contact radius first, then the forces: the law is a long chain
+/// of divisions and square roots, and a shorter loop body lets the processor overlap more
+/// contacts (the operations and their order per contact are the scalar law's).
 #[inline(never)]
 fn evaluate<const MODE: u8, const UNIFORM: bool>(
     input: &BatchIn,
     law: &LawConstants,
+    mid: &mut BatchMid,
     out: &mut BatchOut,
     n: usize,
     dt: f64,
 ) {
-    for k in 0..n.min(BATCH) {
+    let n = n.min(BATCH);
+    for k in 0..n {
         let q = input.get_with(k, if UNIFORM { *law } else { input.law(k) });
         let (g, arm_i, arm_j) = geometry(&q);
+        set3(&mut mid.normal, k, &g.normal);
+        mid.overlap[k] = g.overlap;
+        set3(&mut mid.relative_velocity, k, &g.relative_velocity);
+        mid.r_star[k] = g.r_star;
+        mid.m_star[k] = g.m_star;
+        mid.arm_i[k] = arm_i;
+        mid.arm_j[k] = arm_j;
         let hertz = || {
             (
                 contact::hertz::contact_radius(g.r_star, g.overlap),
@@ -449,14 +501,28 @@ fn evaluate<const MODE: u8, const UNIFORM: bool>(
                 if q.law.jkr() { c } else { h }
             }
         };
-        let s = contact::stick(&q.law, &g, a, x, q.xi, dt);
+        mid.a[k] = a;
+        mid.x[k] = x;
+        mid.ok[k] = ok;
+    }
+    for k in 0..n {
+        let q = input.get_with(k, if UNIFORM { *law } else { input.law(k) });
+        let g = ContactGeometry {
+            overlap: mid.overlap[k],
+            normal: get3(&mid.normal, k),
+            relative_velocity: get3(&mid.relative_velocity, k),
+            r_star: mid.r_star[k],
+            m_star: mid.m_star[k],
+        };
+        let (arm_i, arm_j) = (mid.arm_i[k], mid.arm_j[k]);
+        let s = contact::stick(&q.law, &g, mid.a[k], mid.x[k], q.xi, dt);
         let (ti, tj) = torques(&q, &g.normal, &s.tangential, s.repulsive, arm_i, arm_j);
         set3(&mut out.force, k, &(s.normal + s.tangential));
         set3(&mut out.torque_i, k, &ti);
         set3(&mut out.torque_j, k, &tj);
         set3(&mut out.history, k, &s.history);
         out.ratio[k] = g.overlap / q.ri.min(q.rj);
-        out.scalar[k] = s.slides | !ok;
+        out.scalar[k] = s.slides | !mid.ok[k];
     }
 }
 
@@ -518,9 +584,11 @@ impl PairKernel<'_> {
                 let c1 = (c0 + ROW_CHUNK).min(row1);
                 // First the range test alone, without branches: whether a pair is in range
                 // is a coin toss for the branch predictor, and a loop without branches keeps
-                // many neighbour loads in flight. A pair out of range forgets its spring.
+                // many neighbour loads in flight. Then the pairs out of range forget their
+                // springs (stores only: their history is not read).
                 let mut near = [0u32; ROW_CHUNK];
-                let mut n_near = 0;
+                let mut far = [0u32; ROW_CHUNK];
+                let (mut n_near, mut n_far) = (0, 0);
                 for k in c0..c1 {
                     if let Some(&a) = self.pair_j.get(k + PREFETCH_PAIRS) {
                         crate::dem::prefetch((&sphere[a as usize] as *const Sphere).cast());
@@ -532,13 +600,16 @@ impl PairKernel<'_> {
                     let in_range = (si.x - sj.x).norm_squared() < reach * reach;
                     near[n_near] = k as u32;
                     n_near += in_range as usize;
-                    let h = &mut out.history[k - out.base];
-                    *h = std::hint::select_unpredictable(in_range, *h, Vec3::zeros());
+                    far[n_far] = (k - out.base) as u32;
+                    n_far += !in_range as usize;
                     if j >= i1 {
                         // A block-crossing share is written again if the pair has a force.
                         out.shares[self.cross_slot[k] as usize - out.slot_base] =
                             PairToJ::default();
                     }
+                }
+                for &k in &far[..n_far] {
+                    out.history[k as usize] = Vec3::zeros();
                 }
                 for &k in &near[..n_near] {
                     let k = k as usize;
