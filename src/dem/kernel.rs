@@ -166,12 +166,27 @@ fn torques(
     )
 }
 
-/// The scalar law for one pair in range (the path of sliding contacts). `None`: no force.
+/// The scalar law for one pair in range (the path of contacts whose cube root needs the
+/// slow routine). `None`: no force.
 fn pair_scalar(q: &PairInput, dt: f64) -> Option<PairOutput> {
     let (g, arm_i, arm_j) = geometry(q);
     let (a, x) = contact::contact_radius(&q.law, g.overlap, g.r_star)?;
+    Some(pair_with_radius(q, &g, arm_i, arm_j, a, x, dt))
+}
+
+/// The scalar law for one pair from its geometry and contact radius on (the path of sliding
+/// contacts, whose geometry and radius the batch has found already).
+fn pair_with_radius(
+    q: &PairInput,
+    g: &ContactGeometry,
+    arm_i: f64,
+    arm_j: f64,
+    a: f64,
+    x: f64,
+    dt: f64,
+) -> PairOutput {
     let mut history = q.xi;
-    let c = contact::finish(&contact::stick(&q.law, &g, a, x, q.xi, dt), &mut history);
+    let c = contact::finish(&contact::stick(&q.law, g, a, x, q.xi, dt), &mut history);
     let (torque_i, torque_j) = torques(
         q,
         &g.normal,
@@ -180,12 +195,12 @@ fn pair_scalar(q: &PairInput, dt: f64) -> Option<PairOutput> {
         arm_i,
         arm_j,
     );
-    Some(PairOutput {
+    PairOutput {
         force: c.force,
         torque_i,
         torque_j,
         history,
-    })
+    }
 }
 
 /// Structure-of-arrays columns of a batch.
@@ -243,6 +258,21 @@ struct BatchMid {
     a: Col,
     x: Col,
     ok: [bool; BATCH],
+}
+
+impl BatchMid {
+    /// Geometry of contact `k` and the lever arms of i and j.
+    #[inline(always)]
+    fn geometry(&self, k: usize) -> (ContactGeometry, f64, f64) {
+        let g = ContactGeometry {
+            overlap: self.overlap[k],
+            normal: get3(&self.normal, k),
+            relative_velocity: get3(&self.relative_velocity, k),
+            r_star: self.r_star[k],
+            m_star: self.m_star[k],
+        };
+        (g, self.arm_i[k], self.arm_j[k])
+    }
 }
 
 /// The outputs of a batch; `scalar[k]`: evaluate contact k again with the scalar law.
@@ -507,14 +537,7 @@ fn evaluate<const MODE: u8, const UNIFORM: bool>(
     }
     for k in 0..n {
         let q = input.get_with(k, if UNIFORM { *law } else { input.law(k) });
-        let g = ContactGeometry {
-            overlap: mid.overlap[k],
-            normal: get3(&mid.normal, k),
-            relative_velocity: get3(&mid.relative_velocity, k),
-            r_star: mid.r_star[k],
-            m_star: mid.m_star[k],
-        };
-        let (arm_i, arm_j) = (mid.arm_i[k], mid.arm_j[k]);
+        let (g, arm_i, arm_j) = mid.geometry(k);
         let s = contact::stick(&q.law, &g, mid.a[k], mid.x[k], q.xi, dt);
         let (ti, tj) = torques(&q, &g.normal, &s.tangential, s.repulsive, arm_i, arm_j);
         set3(&mut out.force, k, &(s.normal + s.tangential));
@@ -626,7 +649,7 @@ impl PairKernel<'_> {
                     // whether the pair exerts a force at all.
                     if dist2 >= touch * touch * (1.0 - 1e-9) {
                         let delta = ri + rj - dist2.sqrt();
-                        if contact::contact_radius(&law, delta, ri * rj / (ri + rj)).is_none() {
+                        if !contact::in_force(&law, delta, ri * rj / (ri + rj)) {
                             out.history[kl] = Vec3::zeros();
                             continue;
                         }
@@ -669,7 +692,15 @@ impl PairKernel<'_> {
             let kl = b.pair[k] as usize;
             let row = b.row[k] as usize;
             let r = if b.out.scalar[k] {
-                pair_scalar(&b.input.get_with(k, self.laws[b.law[k] as usize]), self.dt)
+                let q = b.input.get_with(k, self.laws[b.law[k] as usize]);
+                if b.mid.ok[k] {
+                    // Sliding: the batch's geometry and contact radius are the scalar law's.
+                    let (g, arm_i, arm_j) = b.mid.geometry(k);
+                    let (a, x) = (b.mid.a[k], b.mid.x[k]);
+                    Some(pair_with_radius(&q, &g, arm_i, arm_j, a, x, self.dt))
+                } else {
+                    pair_scalar(&q, self.dt)
+                }
             } else {
                 Some(PairOutput {
                     force: get3(&b.out.force, k),
@@ -785,7 +816,7 @@ mod tests {
     #[test]
     fn batch_gives_the_scalar_law_bit_for_bit() {
         let dt = 1.4e-5;
-        let (mut vector, mut fallback) = (0, 0);
+        let (mut vector, mut fallback, mut sliding) = (0, 0, 0);
         for (seed, mode) in [(1, MIXED), (2, JKR), (3, HERTZ)] {
             let pairs: Vec<PairInput> = random_pairs(300, seed)
                 .into_iter()
@@ -805,12 +836,23 @@ mod tests {
                 b.evaluate(&laws, dt);
                 for (k, q) in chunk.iter().enumerate() {
                     let r = pair_scalar(q, dt).expect("in range");
+                    let bits = |v: Vec3| v.map(f64::to_bits);
                     if b.out.scalar[k] {
                         fallback += 1;
+                        if b.mid.ok[k] {
+                            // Sliding: the batch's geometry and radius finish in the scalar law.
+                            let (g, arm_i, arm_j) = b.mid.geometry(k);
+                            let (a, x) = (b.mid.a[k], b.mid.x[k]);
+                            let s = pair_with_radius(q, &g, arm_i, arm_j, a, x, dt);
+                            assert_eq!(bits(s.force), bits(r.force), "sliding force, pair {k}");
+                            assert_eq!(bits(s.torque_i), bits(r.torque_i));
+                            assert_eq!(bits(s.torque_j), bits(r.torque_j));
+                            assert_eq!(bits(s.history), bits(r.history));
+                            sliding += 1;
+                        }
                         continue;
                     }
                     vector += 1;
-                    let bits = |v: Vec3| v.map(f64::to_bits);
                     assert_eq!(
                         bits(get3(&b.out.force, k)),
                         bits(r.force),
@@ -824,8 +866,8 @@ mod tests {
         }
         // Both paths were exercised: sticking contacts in the batch, sliding ones scalar.
         assert!(
-            vector > 200 && fallback > 20,
-            "{vector} batched, {fallback} scalar"
+            vector > 200 && fallback > 20 && sliding > 20,
+            "{vector} batched, {fallback} scalar, {sliding} of them sliding"
         );
     }
 

@@ -36,37 +36,11 @@ pub fn force(a: f64, e_star: f64, r_star: f64, gamma: f64) -> f64 {
 /// largest root comes in closed form from the resolvent cubic (see [`largest_root`]).
 #[inline]
 pub fn contact_radius(delta: f64, e_star: f64, r_star: f64, gamma: f64) -> Option<f64> {
-    contact_radius_scaled(delta, r_star, (4.0 * PI * gamma / e_star).sqrt(), || {
-        cutoff_overlap(e_star, r_star, gamma)
-    })
-}
-
-/// [`contact_radius`] with the material-pair factor `√(4πγ/E*)` precomputed and the cut-off
-/// overlap supplied lazily (it is only needed for a gap, δ < 0): the force loop's form.
-#[inline]
-pub fn contact_radius_scaled(
-    delta: f64,
-    r_star: f64,
-    sqrt_4_pi_gamma_over_e: f64,
-    cutoff: impl FnOnce() -> f64,
-) -> Option<f64> {
-    contact_radius_sqrt_scaled(delta, r_star, sqrt_4_pi_gamma_over_e, cutoff).map(|x| x * x)
-}
-
-/// `√a` (the root `x` itself) of [`contact_radius_scaled`]: the force needs `a^{3/2} = a x`.
-#[inline]
-pub fn contact_radius_sqrt_scaled(
-    delta: f64,
-    r_star: f64,
-    sqrt_4_pi_gamma_over_e: f64,
-    cutoff: impl FnOnce() -> f64,
-) -> Option<f64> {
-    if delta < 0.0 && delta < cutoff() {
+    if delta < 0.0 && delta < cutoff_overlap(e_star, r_star, gamma) {
         return None;
     }
-    let c = r_star * sqrt_4_pi_gamma_over_e;
-    let q = r_star * delta;
-    Some(largest_root(c, q))
+    let x = largest_root(r_star * (4.0 * PI * gamma / e_star).sqrt(), r_star * delta);
+    Some(x * x)
 }
 
 /// Largest real root of `x⁴ − c x − q = 0` for `c > 0`, on the branch where it exists

@@ -110,22 +110,32 @@ pub struct Stick {
     pub slides: bool,
 }
 
+/// Whether a pair at overlap `delta` exerts a force at all: not below the JKR cut-off, or
+/// touching without cohesion (the condition of [`contact_radius`], without its root).
+#[inline]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+pub fn in_force(lc: &LawConstants, delta: f64, r_star: f64) -> bool {
+    // Negated on purpose: a NaN overlap goes on to the law (and its guards), as it always did.
+    if lc.jkr() {
+        !(delta < 0.0
+            && delta < jkr::cutoff_overlap(lc.pair.e_star, r_star, lc.pair.surface_energy))
+    } else {
+        !(delta <= 0.0)
+    }
+}
+
 /// Contact radius `a` and `x = √a` of an overlap `delta` (JKR or Hertz), or `None` when the
 /// pair exerts no force (below the JKR cut-off, or not touching without cohesion).
 #[inline]
 pub fn contact_radius(lc: &LawConstants, delta: f64, r_star: f64) -> Option<(f64, f64)> {
+    if !in_force(lc, delta, r_star) {
+        return None;
+    }
     if lc.jkr() {
-        let x = jkr::contact_radius_sqrt_scaled(
-            delta,
-            r_star,
-            lc.factors.sqrt_4_pi_gamma_over_e,
-            || jkr::cutoff_overlap(lc.pair.e_star, r_star, lc.pair.surface_energy),
-        )?;
+        let c = r_star * lc.factors.sqrt_4_pi_gamma_over_e;
+        let x = jkr::largest_root(c, r_star * delta);
         Some((x * x, x))
     } else {
-        if delta <= 0.0 {
-            return None;
-        }
         // x is not used without cohesion.
         Some((hertz::contact_radius(r_star, delta), 0.0))
     }
