@@ -691,44 +691,24 @@ impl PairKernel<'_> {
         for k in 0..n {
             let kl = b.pair[k] as usize;
             let row = b.row[k] as usize;
-            let r = if b.out.scalar[k] {
-                let q = b.input.get_with(k, self.laws[b.law[k] as usize]);
-                if b.mid.ok[k] {
-                    // Sliding: the batch's geometry and contact radius are the scalar law's.
-                    let (g, arm_i, arm_j) = b.mid.geometry(k);
-                    let (a, x) = (b.mid.a[k], b.mid.x[k]);
-                    Some(pair_with_radius(&q, &g, arm_i, arm_j, a, x, self.dt))
-                } else {
-                    pair_scalar(&q, self.dt)
-                }
+            if b.out.scalar[k] && !self.redo(b, k) {
+                // No force; the share of a block-crossing pair is zero already.
+                out.history[kl] = Vec3::zeros();
             } else {
-                Some(PairOutput {
-                    force: get3(&b.out.force, k),
-                    torque_i: get3(&b.out.torque_i, k),
-                    torque_j: get3(&b.out.torque_j, k),
-                    history: get3(&b.out.history, k),
-                })
-            };
-            match r {
-                Some(r) => {
-                    out.force[row] += r.force;
-                    out.torque[row] += r.torque_i;
-                    out.history[kl] = r.history;
-                    let j = b.second[k] as usize;
-                    if j < out.force.len() {
-                        // Same block: the second particle's share is added here.
-                        out.force[j] -= r.force;
-                        out.torque[j] += r.torque_j;
-                    } else {
-                        out.shares[self.cross_slot[out.base + kl] as usize - out.slot_base] =
-                            PairToJ {
-                                force: r.force,
-                                torque_j: r.torque_j,
-                            };
-                    }
+                let force = get3(&b.out.force, k);
+                let torque_j = get3(&b.out.torque_j, k);
+                out.force[row] += force;
+                out.torque[row] += get3(&b.out.torque_i, k);
+                out.history[kl] = get3(&b.out.history, k);
+                let j = b.second[k] as usize;
+                if j < out.force.len() {
+                    // Same block: the second particle's share is added here.
+                    out.force[j] -= force;
+                    out.torque[j] += torque_j;
+                } else {
+                    out.shares[self.cross_slot[out.base + kl] as usize - out.slot_base] =
+                        PairToJ { force, torque_j };
                 }
-                // The share of a block-crossing pair is zero already.
-                None => out.history[kl] = Vec3::zeros(),
             }
             let ratio = b.out.ratio[k];
             if ratio > out.worst.0 {
@@ -738,6 +718,28 @@ impl PairKernel<'_> {
         b.n = 0;
         b.any_jkr = false;
         b.any_hertz = false;
+    }
+
+    /// Contact `k`, flagged by the batch, by the scalar law; its result goes to the batch's
+    /// output columns (false: the pair exerts no force). Out of line: the common path of
+    /// [`PairKernel::flush`] then reads the columns only, never a result on the stack.
+    #[inline(never)]
+    fn redo(&self, b: &mut Batch, k: usize) -> bool {
+        let q = b.input.get_with(k, self.laws[b.law[k] as usize]);
+        let r = if b.mid.ok[k] {
+            // Sliding: the batch's geometry and contact radius are the scalar law's.
+            let (g, arm_i, arm_j) = b.mid.geometry(k);
+            let (a, x) = (b.mid.a[k], b.mid.x[k]);
+            Some(pair_with_radius(&q, &g, arm_i, arm_j, a, x, self.dt))
+        } else {
+            pair_scalar(&q, self.dt)
+        };
+        let Some(r) = r else { return false };
+        set3(&mut b.out.force, k, &r.force);
+        set3(&mut b.out.torque_i, k, &r.torque_i);
+        set3(&mut b.out.torque_j, k, &r.torque_j);
+        set3(&mut b.out.history, k, &r.history);
+        true
     }
 }
 
