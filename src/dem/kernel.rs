@@ -395,20 +395,9 @@ impl Batch {
     fn evaluate(&mut self, laws: &[LawConstants], dt: f64) {
         let n = self.n;
         let first = self.law[0];
+        let law = &laws[first as usize];
         if self.law[..n].iter().all(|&l| l == first) {
-            let law = &laws[first as usize];
-            match (self.any_jkr, self.any_hertz) {
-                (true, false) => {
-                    evaluate::<JKR, true>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
-                }
-                (false, _) => {
-                    evaluate::<HERTZ, true>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
-                }
-                (true, true) => {
-                    evaluate::<MIXED, true>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
-                }
-            }
-            return;
+            return self.run::<true>(law, dt);
         }
         let b = &mut self.input;
         for (k, &l) in self.law[..n].iter().enumerate() {
@@ -423,17 +412,16 @@ impl Batch {
             b.sqrt_pi_gamma_e[k] = f.sqrt_pi_gamma_e;
             b.sqrt_st_over_sn[k] = f.sqrt_st_over_sn;
         }
-        let law = &laws[first as usize];
+        self.run::<false>(law, dt);
+    }
+
+    /// [`evaluate`] for the normal laws present in the batch.
+    fn run<const UNIFORM: bool>(&mut self, law: &LawConstants, dt: f64) {
+        let (n, input, mid, out) = (self.n, &self.input, &mut self.mid, &mut self.out);
         match (self.any_jkr, self.any_hertz) {
-            (true, false) => {
-                evaluate::<JKR, false>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
-            }
-            (false, _) => {
-                evaluate::<HERTZ, false>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
-            }
-            (true, true) => {
-                evaluate::<MIXED, false>(&self.input, law, &mut self.mid, &mut self.out, n, dt)
-            }
+            (true, false) => evaluate::<JKR, UNIFORM>(input, law, mid, out, n, dt),
+            (false, _) => evaluate::<HERTZ, UNIFORM>(input, law, mid, out, n, dt),
+            (true, true) => evaluate::<MIXED, UNIFORM>(input, law, mid, out, n, dt),
         }
     }
 }

@@ -133,6 +133,21 @@ struct Scratch {
     slot_count_next: Vec<u8>,
 }
 
+impl Scratch {
+    /// The packed records of `n` particles, to write in parallel.
+    fn records_mut(
+        &mut self,
+        n: usize,
+    ) -> impl IndexedParallelIterator<Item = (usize, (&mut Sphere, &mut Motion))> {
+        self.sphere.resize(n, Sphere::default());
+        self.motion.resize(n, Motion::default());
+        self.sphere
+            .par_iter_mut()
+            .zip(self.motion.par_iter_mut())
+            .enumerate()
+    }
+}
+
 /// The opening half kick and drift of the coming step, done by the gather of the last step
 /// as soon as a particle's force was known (one pass over the particles fewer per step):
 /// the drifted state sits in the packed records, the particles keep the state at the end
@@ -443,14 +458,8 @@ impl Simulation {
     /// not part of a step).
     fn pack_records(&mut self) {
         let p = &self.particles;
-        let scratch = &mut self.scratch;
-        scratch.sphere.resize(p.len(), Sphere::default());
-        scratch.motion.resize(p.len(), Motion::default());
-        scratch
-            .sphere
-            .par_iter_mut()
-            .zip(scratch.motion.par_iter_mut())
-            .enumerate()
+        self.scratch
+            .records_mut(p.len())
             .with_min_len(4096)
             .for_each(|(i, (s, m))| {
                 (*s, *m) = packed(
@@ -461,7 +470,7 @@ impl Simulation {
                     p.omega[i],
                 )
             });
-        scratch.predicted = None;
+        self.scratch.predicted = None;
     }
 
     /// The opening half kick and drift of a step in a pass of its own (after the particles
@@ -470,14 +479,9 @@ impl Simulation {
         let domain = (self.config.domain_min, self.config.domain_max);
         let p = &self.particles;
         let reference = self.neighbors.reference_positions(p.len());
-        let scratch = &mut self.scratch;
-        scratch.sphere.resize(p.len(), Sphere::default());
-        scratch.motion.resize(p.len(), Motion::default());
-        let (bad, moved2) = scratch
-            .sphere
-            .par_iter_mut()
-            .zip(scratch.motion.par_iter_mut())
-            .enumerate()
+        let (bad, moved2) = self
+            .scratch
+            .records_mut(p.len())
             .with_min_len(2048)
             .map(|(i, (s, m))| {
                 (*s, *m) = drifted(
@@ -674,16 +678,12 @@ impl Simulation {
                     let (s, m) = (&mut sphere[k], &mut motion[k]);
                     let (mut force, mut torque) =
                         add_second_shares(q.f[k], q.t[k], nl.cross_shares(i), shares);
-                    let worst = bounds.contacts(
-                        i,
-                        s,
-                        m,
-                        p,
-                        &mut slots[k],
-                        &mut new[k],
-                        &mut force,
-                        &mut torque,
-                    );
+                    let worst = if bounds.nothing_near(i, s, new[k]) {
+                        0.0
+                    } else {
+                        let (slots, count) = (&mut slots[k], &mut new[k]);
+                        bounds.contacts(i, s, m, p, slots, count, &mut force, &mut torque)
+                    };
                     if worst > report.worst {
                         (report.worst, report.worst_at) = (worst, i);
                     }
@@ -939,41 +939,27 @@ struct Boundaries<'a> {
 }
 
 impl Boundaries<'_> {
-    /// Wall and mesh contacts of particle `q.i`: finds them (one per smooth surface),
-    /// carries histories, adds forces to `force`/`torque`, records the reaction in
-    /// `slots`. Returns the worst overlap ratio. The common case (nothing near, nothing
-    /// remembered) is decided inline; the rest is out of line so the gather stays small.
+    /// True when particle `i` (its record `s`, `count` remembered wall contacts) is near no
+    /// wall or mesh and remembers none: the common case inside a bed, decided inline so
+    /// that [`Boundaries::contacts`] can stay out of line and the gather small.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn contacts(
-        &self,
-        i: usize,
-        s: &Sphere,
-        m: &Motion,
-        p: &Particles,
-        slots: &mut [WallSlot; WALL_SLOTS],
-        count: &mut u8,
-        force: &mut Vec3,
-        torque: &mut Vec3,
-    ) -> f64 {
+    fn nothing_near(&self, i: usize, s: &Sphere, count: u8) -> bool {
         // Attraction may act across a small gap: look a little beyond touching.
         let range = s.r + self.gap;
-        if *count == 0
+        count == 0
             && self.nl.triangles(i).is_empty()
             && self
                 .walls
                 .iter()
                 .all(|wall| (s.x - wall.point).dot(&wall.normal) >= range)
-        {
-            return 0.0;
-        }
-        self.contacts_near(i, s, m, p, slots, count, force, torque)
     }
 
-    /// [`Boundaries::contacts`] of a particle near a boundary or with contacts remembered.
+    /// Wall and mesh contacts of particle `i`: finds them (one per smooth surface), carries
+    /// histories, adds forces to `force`/`torque`, records the reaction in `slots`. Returns
+    /// the worst overlap ratio.
     #[inline(never)]
     #[allow(clippy::too_many_arguments)]
-    fn contacts_near(
+    fn contacts(
         &self,
         i: usize,
         s: &Sphere,
