@@ -55,15 +55,24 @@ pub(crate) struct Motion {
 /// The packed records of one particle.
 #[inline(always)]
 pub(crate) fn packed(x: Vec3, r: f64, v: Vec3, m: f64, w: Vec3) -> (Sphere, Motion) {
-    (
-        Sphere { x, r },
-        Motion {
-            v,
-            m,
-            w,
-            s: inverse_spin(&w),
-        },
-    )
+    let (sphere, mut motion) = packed_without_spin(x, r, v, m, w);
+    motion.s = inverse_spin(&w);
+    (sphere, motion)
+}
+
+/// [`packed`] with 1/|ω| left for [`fill_inverse_spins`]: a square root and a division per
+/// particle overlap far better in a short loop of their own than inside a long one.
+#[inline(always)]
+pub(crate) fn packed_without_spin(x: Vec3, r: f64, v: Vec3, m: f64, w: Vec3) -> (Sphere, Motion) {
+    (Sphere { x, r }, Motion { v, m, w, s: 0.0 })
+}
+
+/// Sets 1/|ω| of records made by [`packed_without_spin`].
+#[inline(always)]
+pub(crate) fn fill_inverse_spins(motion: &mut [Motion]) {
+    for m in motion {
+        m.s = inverse_spin(&m.w);
+    }
 }
 
 /// Contacts evaluated together (the batch's arrays stay in L1).
@@ -73,7 +82,7 @@ pub(crate) const BATCH: usize = 64;
 /// covers about one chunk; 24–128 measured alike, all better than none).
 const PREFETCH_PAIRS: usize = 32;
 
-/// Pairs of a row range-tested together.
+/// Pairs of a row range-tested together (a power of two).
 const ROW_CHUNK: usize = 32;
 
 /// Inputs of the pair kernel, shared by every task.
@@ -281,7 +290,6 @@ struct BatchOut {
     torque_i: Col3,
     torque_j: Col3,
     history: Col3,
-    ratio: Col,
     scalar: [bool; BATCH],
 }
 
@@ -357,7 +365,6 @@ impl Batch {
                 torque_i: Z3,
                 torque_j: Z3,
                 history: Z3,
-                ratio: Z,
                 scalar: [false; BATCH],
             },
         }
@@ -532,7 +539,6 @@ fn evaluate<const MODE: u8, const UNIFORM: bool>(
         set3(&mut out.torque_i, k, &ti);
         set3(&mut out.torque_j, k, &tj);
         set3(&mut out.history, k, &s.history);
-        out.ratio[k] = g.overlap / q.ri.min(q.rj);
         out.scalar[k] = s.slides | !mid.ok[k];
     }
 }
@@ -573,7 +579,7 @@ impl PairKernel<'_> {
             shares,
             force,
             torque,
-            worst: (0.0, usize::MAX),
+            worst: Worst::NONE,
         };
         let mut batch = Batch::new();
         let (sphere, motion) = (self.sphere, self.motion);
@@ -602,16 +608,19 @@ impl PairKernel<'_> {
                 let (mut n_near, mut n_far) = (0, 0);
                 for k in c0..c1 {
                     if let Some(&a) = self.pair_j.get(k + PREFETCH_PAIRS) {
-                        crate::dem::prefetch((&sphere[a as usize] as *const Sphere).cast());
-                        crate::dem::prefetch((&motion[a as usize] as *const Motion).cast());
+                        // Addresses only (a prefetch reads nothing): no bounds check needed.
+                        let a = a as usize;
+                        crate::dem::prefetch(sphere.as_ptr().wrapping_add(a).cast());
+                        crate::dem::prefetch(motion.as_ptr().wrapping_add(a).cast());
                     }
                     let j = self.pair_j[k] as usize;
                     let sj = &sphere[j];
                     let reach = ri + sj.r + self.gap;
                     let in_range = (si.x - sj.x).norm_squared() < reach * reach;
-                    near[n_near] = k as u32;
+                    // The counts stay below ROW_CHUNK; the mask only spares a bounds check.
+                    near[n_near & (ROW_CHUNK - 1)] = k as u32;
                     n_near += in_range as usize;
-                    far[n_far] = (k - out.base) as u32;
+                    far[n_far & (ROW_CHUNK - 1)] = (k - out.base) as u32;
                     n_far += !in_range as usize;
                     if j >= i1 {
                         // A block-crossing share is written again if the pair has a force.
@@ -666,7 +675,7 @@ impl PairKernel<'_> {
             }
         }
         self.flush(&mut batch, &mut out);
-        out.worst
+        (out.worst.overlap / out.worst.radius, out.worst.pair)
     }
 
     /// Evaluates the batch and adds its contacts to their rows, in order.
@@ -698,9 +707,15 @@ impl PairKernel<'_> {
                         PairToJ { force, torque_j };
                 }
             }
-            let ratio = b.out.ratio[k];
-            if ratio > out.worst.0 {
-                out.worst = (ratio, out.base + kl);
+            // Overlap over the smaller radius, compared without dividing.
+            let (overlap, radius) = (b.mid.overlap[k], b.input.ri[k].min(b.input.rj[k]));
+            let w = &mut out.worst;
+            if overlap * w.radius > w.overlap * radius {
+                *w = Worst {
+                    overlap,
+                    radius,
+                    pair: out.base + kl,
+                };
             }
         }
         b.n = 0;
@@ -741,7 +756,23 @@ struct Slices<'a> {
     shares: &'a mut [PairToJ],
     force: &'a mut [Vec3],
     torque: &'a mut [Vec3],
-    worst: (f64, usize),
+    worst: Worst,
+}
+
+/// The largest overlap relative to the smaller radius so far, and its pair.
+struct Worst {
+    overlap: f64,
+    radius: f64,
+    pair: usize,
+}
+
+impl Worst {
+    /// None yet: any positive overlap is worse.
+    const NONE: Self = Worst {
+        overlap: 0.0,
+        radius: 1.0,
+        pair: usize::MAX,
+    };
 }
 
 #[cfg(test)]

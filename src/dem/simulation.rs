@@ -11,7 +11,9 @@
 use crate::dem::contact::{
     self, ContactGeometry, LawConstants, PairFactors, rolling::rolling_torque,
 };
-use crate::dem::kernel::{Motion, PairKernel, PairToJ, Sphere, packed};
+use crate::dem::kernel::{
+    Motion, PairKernel, PairToJ, Sphere, fill_inverse_spins, packed, packed_without_spin,
+};
 use crate::dem::material::{MaterialSet, rayleigh_time_step};
 use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
@@ -496,6 +498,7 @@ impl Simulation {
                     h,
                     dt,
                 );
+                fill_inverse_spins(std::slice::from_mut(m));
                 drift_check(i, &s.x, &domain, reference)
             })
             .reduce(|| (usize::MAX, 0.0), merge_drift);
@@ -701,6 +704,9 @@ impl Simulation {
                         report.moved2 = report.moved2.max(moved2);
                     }
                 }
+                if integrate {
+                    fill_inverse_spins(motion);
+                }
                 report
             })
             .reduce(|| GatherReport::NONE, GatherReport::merge);
@@ -853,7 +859,7 @@ impl GatherReport {
 }
 
 /// Opening half kick and drift of one particle, as packed records: v + F/m · h,
-/// ω + T/I · h, x + v · dt (also 1/|ω| for the rolling torques).
+/// ω + T/I · h, x + v · dt (1/|ω| for the rolling torques is left to [`fill_inverse_spins`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn drifted(
@@ -870,7 +876,7 @@ fn drifted(
     let v = v + force * (h / mass);
     let w = w + torque * (h / (0.4 * mass * radius * radius));
     let x = x + v * dt;
-    packed(x, radius, v, mass, w)
+    packed_without_spin(x, radius, v, mass, w)
 }
 
 /// Whether particle `i`, drifted to `x`, is finite and inside the domain (`usize::MAX` if so,
