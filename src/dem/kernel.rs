@@ -95,6 +95,8 @@ pub(crate) struct PairKernel<'a> {
     pub laws: &'a [LawConstants],
     pub n_mat: usize,
     pub row_start: &'a [u32],
+    /// First and second particle of each pair.
+    pub pair_i: &'a [u32],
     pub pair_j: &'a [u32],
     /// Share slot of each pair that crosses blocks, and the first slot of each block
     /// (see `NeighborList::ensure_cross`).
@@ -483,9 +485,10 @@ const MIXED: u8 = 2;
 
 /// The law over a whole batch, branch-free (sliding and the slow cube root are flagged).
 /// `UNIFORM`: every contact's law is `law`; otherwise each reads its own from the columns.
-/// Two loops, geometry and contact radius first, then the forces: the law is a long chain
-/// of divisions and square roots, and a shorter loop body lets the processor overlap more
-/// contacts (the operations and their order per contact are the scalar law's).
+/// Three loops, geometry, contact radius, forces: the law is a long chain of divisions and
+/// square roots, and short loop bodies let the processor overlap more contacts (llvm-mca:
+/// the contact radius alone is bound by the divider's throughput, no longer by the chain's
+/// latency). The operations and their order per contact are the scalar law's.
 #[inline(never)]
 fn evaluate<const MODE: u8, const UNIFORM: bool>(
     input: &BatchIn,
@@ -506,16 +509,14 @@ fn evaluate<const MODE: u8, const UNIFORM: bool>(
         mid.m_star[k] = g.m_star;
         mid.arm_i[k] = arm_i;
         mid.arm_j[k] = arm_j;
-        let hertz = || {
-            (
-                contact::hertz::contact_radius(g.r_star, g.overlap),
-                0.0,
-                true,
-            )
-        };
+    }
+    for k in 0..n {
+        let law = if UNIFORM { *law } else { input.law(k) };
+        let (r_star, overlap) = (mid.r_star[k], mid.overlap[k]);
+        let hertz = || (contact::hertz::contact_radius(r_star, overlap), 0.0, true);
         let cohesive = || {
-            let c = g.r_star * q.law.factors.sqrt_4_pi_gamma_over_e;
-            let (x, ok) = jkr::largest_root_fast(c, g.r_star * g.overlap);
+            let c = r_star * law.factors.sqrt_4_pi_gamma_over_e;
+            let (x, ok) = jkr::largest_root_fast(c, r_star * overlap);
             (x * x, x, ok)
         };
         let (a, x, ok) = match MODE {
@@ -523,7 +524,7 @@ fn evaluate<const MODE: u8, const UNIFORM: bool>(
             JKR => cohesive(),
             _ => {
                 let (h, c) = (hertz(), cohesive());
-                if q.law.jkr() { c } else { h }
+                if law.jkr() { c } else { h }
             }
         };
         mid.a[k] = a;
@@ -592,85 +593,82 @@ impl PairKernel<'_> {
             *f = self.gravity * h.m;
             *t = Vec3::zeros();
         }
-        for i in i0..i1 {
-            let (si, hi) = (&sphere[i], &motion[i]);
-            let (ri, mi) = (si.r, hi.m);
-            let law_row = self.material[i] as usize * self.n_mat;
-            let (row0, row1) = (self.row_start[i] as usize, self.row_start[i + 1] as usize);
-            for c0 in (row0..row1).step_by(ROW_CHUNK) {
-                let c1 = (c0 + ROW_CHUNK).min(row1);
-                // First the range test alone, without branches: whether a pair is in range
-                // is a coin toss for the branch predictor, and a loop without branches keeps
-                // many neighbour loads in flight. Then the pairs out of range forget their
-                // springs (stores only: their history is not read).
-                let mut near = [0u32; ROW_CHUNK];
-                let mut far = [0u32; ROW_CHUNK];
-                let (mut n_near, mut n_far) = (0, 0);
-                for k in c0..c1 {
-                    if let Some(&a) = self.pair_j.get(k + PREFETCH_PAIRS) {
-                        // Addresses only (a prefetch reads nothing): no bounds check needed.
-                        let a = a as usize;
-                        crate::dem::prefetch(sphere.as_ptr().wrapping_add(a).cast());
-                        crate::dem::prefetch(motion.as_ptr().wrapping_add(a).cast());
-                    }
-                    let j = self.pair_j[k] as usize;
-                    let sj = &sphere[j];
-                    let reach = ri + sj.r + self.gap;
-                    let in_range = (si.x - sj.x).norm_squared() < reach * reach;
-                    // The counts stay below ROW_CHUNK; the mask only spares a bounds check.
-                    near[n_near & (ROW_CHUNK - 1)] = k as u32;
-                    n_near += in_range as usize;
-                    far[n_far & (ROW_CHUNK - 1)] = (k - out.base) as u32;
-                    n_far += !in_range as usize;
-                    if j >= i1 {
-                        // A block-crossing share is written again if the pair has a force.
-                        out.shares[self.cross_slot[k] as usize - out.slot_base] =
-                            PairToJ::default();
+        // The block's pairs as one stream, in list order (rows are short, a few pairs each:
+        // a loop per row would end in a mispredicted branch for nearly every particle).
+        let (p0, p1) = (self.row_start[i0] as usize, self.row_start[i1] as usize);
+        for c0 in (p0..p1).step_by(ROW_CHUNK) {
+            let c1 = (c0 + ROW_CHUNK).min(p1);
+            // First the range test alone, without branches: whether a pair is in range
+            // is a coin toss for the branch predictor, and a loop without branches keeps
+            // many neighbour loads in flight. Then the pairs out of range forget their
+            // springs (stores only: their history is not read).
+            let mut near = [0u32; ROW_CHUNK];
+            let mut far = [0u32; ROW_CHUNK];
+            let (mut n_near, mut n_far) = (0, 0);
+            for k in c0..c1 {
+                if let Some(&a) = self.pair_j.get(k + PREFETCH_PAIRS) {
+                    // Addresses only (a prefetch reads nothing): no bounds check needed.
+                    let a = a as usize;
+                    crate::dem::prefetch(sphere.as_ptr().wrapping_add(a).cast());
+                    crate::dem::prefetch(motion.as_ptr().wrapping_add(a).cast());
+                }
+                let (i, j) = (self.pair_i[k] as usize, self.pair_j[k] as usize);
+                let (si, sj) = (&sphere[i], &sphere[j]);
+                let reach = si.r + sj.r + self.gap;
+                let in_range = (si.x - sj.x).norm_squared() < reach * reach;
+                // The counts stay below ROW_CHUNK; the mask only spares a bounds check.
+                near[n_near & (ROW_CHUNK - 1)] = k as u32;
+                n_near += in_range as usize;
+                far[n_far & (ROW_CHUNK - 1)] = (k - out.base) as u32;
+                n_far += !in_range as usize;
+                if j >= i1 {
+                    // A block-crossing share is written again if the pair has a force.
+                    out.shares[self.cross_slot[k] as usize - out.slot_base] = PairToJ::default();
+                }
+            }
+            for &k in &far[..n_far] {
+                out.history[k as usize] = Vec3::zeros();
+            }
+            for &k in &near[..n_near] {
+                let k = k as usize;
+                let (i, j) = (self.pair_i[k] as usize, self.pair_j[k] as usize);
+                let (si, hi) = (&sphere[i], &motion[i]);
+                let (sj, hj) = (&sphere[j], &motion[j]);
+                let (ri, rj) = (si.r, sj.r);
+                let kl = k - out.base;
+                let d = si.x - sj.x;
+                let dist2 = d.norm_squared();
+                let law_index = self.material[i] as usize * self.n_mat + self.material[j] as usize;
+                let law = self.laws[law_index];
+                let touch = ri + rj;
+                // Near or beyond touching (rare): decide exactly as the scalar law would
+                // whether the pair exerts a force at all.
+                if dist2 >= touch * touch * (1.0 - 1e-9) {
+                    let delta = ri + rj - dist2.sqrt();
+                    if !contact::in_force(&law, delta, ri * rj / (ri + rj)) {
+                        out.history[kl] = Vec3::zeros();
+                        continue;
                     }
                 }
-                for &k in &far[..n_far] {
-                    out.history[k as usize] = Vec3::zeros();
-                }
-                for &k in &near[..n_near] {
-                    let k = k as usize;
-                    let j = self.pair_j[k] as usize;
-                    let (sj, hj) = (&sphere[j], &motion[j]);
-                    let kl = k - out.base;
-                    let d = si.x - sj.x;
-                    let dist2 = d.norm_squared();
-                    let rj = sj.r;
-                    let law_index = law_row + self.material[j] as usize;
-                    let law = self.laws[law_index];
-                    let touch = ri + rj;
-                    // Near or beyond touching (rare): decide exactly as the scalar law would
-                    // whether the pair exerts a force at all.
-                    if dist2 >= touch * touch * (1.0 - 1e-9) {
-                        let delta = ri + rj - dist2.sqrt();
-                        if !contact::in_force(&law, delta, ri * rj / (ri + rj)) {
-                            out.history[kl] = Vec3::zeros();
-                            continue;
-                        }
-                    }
-                    let q = PairInput {
-                        d,
-                        dist2,
-                        ri,
-                        rj,
-                        mi,
-                        mj: hj.m,
-                        vi: hi.v,
-                        vj: hj.v,
-                        wi: hi.w,
-                        wj: hj.w,
-                        si: hi.s,
-                        sj: hj.s,
-                        xi: out.history[kl],
-                        law,
-                    };
-                    batch.push(kl, i - i0, j - i0, law_index, &q);
-                    if batch.n == BATCH {
-                        self.flush(&mut batch, &mut out);
-                    }
+                let q = PairInput {
+                    d,
+                    dist2,
+                    ri,
+                    rj,
+                    mi: hi.m,
+                    mj: hj.m,
+                    vi: hi.v,
+                    vj: hj.v,
+                    wi: hi.w,
+                    wj: hj.w,
+                    si: hi.s,
+                    sj: hj.s,
+                    xi: out.history[kl],
+                    law,
+                };
+                batch.push(kl, i - i0, j - i0, law_index, &q);
+                if batch.n == BATCH {
+                    self.flush(&mut batch, &mut out);
                 }
             }
         }

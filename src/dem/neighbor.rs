@@ -21,6 +21,7 @@ pub fn block_end(i: usize, n: usize) -> usize {
 /// What the pair kernel reads of the list, and the histories it updates.
 pub(crate) struct KernelView<'a> {
     pub row_start: &'a [u32],
+    pub pair_i: &'a [u32],
     pub pair_j: &'a [u32],
     pub cross_slot: &'a [u32],
     pub block_slot_start: &'a [u32],
@@ -127,6 +128,7 @@ impl NeighborList {
     pub(crate) fn kernel_view(&mut self) -> KernelView<'_> {
         KernelView {
             row_start: &self.row_start,
+            pair_i: &self.pair_i,
             pair_j: &self.pair_j,
             cross_slot: &self.cross_slot,
             block_slot_start: &self.block_slot_start,

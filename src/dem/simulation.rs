@@ -584,6 +584,7 @@ impl Simulation {
             motion: &scratch.motion,
             material: &p.material,
             row_start: view.row_start,
+            pair_i: view.pair_i,
             pair_j: view.pair_j,
             cross_slot: view.cross_slot,
             block_slot_start: view.block_slot_start,
