@@ -317,6 +317,13 @@ const Z: Col = [0.0; BATCH];
 const Z3: Col3 = [Z; 3];
 
 impl Batch {
+    /// Empty again (the columns keep stale values: only the first `n` contacts are read).
+    fn clear(&mut self) {
+        self.n = 0;
+        self.any_jkr = false;
+        self.any_hertz = false;
+    }
+
     fn new() -> Self {
         Batch {
             n: 0,
@@ -582,7 +589,12 @@ impl PairKernel<'_> {
             torque,
             worst: Worst::NONE,
         };
-        let mut batch = Batch::new();
+        self.block(i0, i1, &mut out, &mut Batch::new());
+        (out.worst.overlap / out.worst.radius, out.worst.pair)
+    }
+
+    /// The pairs of rows `i0..i1` (one task's whole blocks) into `out`.
+    fn block(&self, i0: usize, i1: usize, out: &mut Slices<'_>, batch: &mut Batch) {
         let (sphere, motion) = (self.sphere, self.motion);
         for ((f, t), h) in out
             .force
@@ -668,12 +680,11 @@ impl PairKernel<'_> {
                 };
                 batch.push(kl, i - i0, j - i0, law_index, &q);
                 if batch.n == BATCH {
-                    self.flush(&mut batch, &mut out);
+                    self.flush(batch, out);
                 }
             }
         }
-        self.flush(&mut batch, &mut out);
-        (out.worst.overlap / out.worst.radius, out.worst.pair)
+        self.flush(batch, out);
     }
 
     /// Evaluates the batch and adds its contacts to their rows, in order.
@@ -716,9 +727,7 @@ impl PairKernel<'_> {
                 };
             }
         }
-        b.n = 0;
-        b.any_jkr = false;
-        b.any_hertz = false;
+        b.clear();
     }
 
     /// Contact `k`, flagged by the batch, by the scalar law; its result goes to the batch's
