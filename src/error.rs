@@ -9,13 +9,14 @@ pub type Result<T> = std::result::Result<T, Error>;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    // The OS error is part of the message and deliberately not the `source()`: the CLI
+    // prints the chain of sources, which repeated it ("…: No such file …: No such file …").
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: String,
         /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A data file could not be parsed.
     #[error("{file}: {message}")]
@@ -68,7 +69,7 @@ impl Error {
     pub fn io(path: &Path, source: std::io::Error) -> Self {
         Error::Io {
             path: path.display().to_string(),
-            source,
+            error: source,
         }
     }
 
@@ -83,5 +84,20 @@ impl Error {
             field: field.into(),
             message: message.into(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_file_is_named_once_with_its_os_error() {
+        let path = Path::new("no/such/material.json");
+        let e = Error::io(path, std::fs::File::open(path).unwrap_err());
+        // What the CLI prints: the message and its chain of sources, joined by ": ".
+        let shown = format!("{:#}", anyhow::Error::from(e));
+        assert!(shown.starts_with("no/such/material.json: "), "{shown}");
+        assert_eq!(shown.matches("os error").count(), 1, "{shown}");
     }
 }
