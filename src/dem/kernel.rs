@@ -3,7 +3,8 @@
 //! Rows (the pairs (i, j > i) of particle i) are taken in blocks of [`ROW_BLOCK`] rows, split
 //! recursively into disjoint slices, so tasks share nothing and need no atomics. A pair whose
 //! two particles lie in the same block adds its force to both at once; a pair that crosses
-//! blocks leaves the second particle's share for the gather. Within a slice, the pairs in range are copied
+//! blocks leaves the second particle's share for the gather. A block's pairs run as one stream
+//! in list order (rows are short: a few pairs each). The pairs in range are copied
 //! into a [`Batch`] of up to [`BATCH`] contacts laid out as a structure of arrays; the contact
 //! law runs over the batch without branches, which the compiler turns into SIMD. Contacts
 //! that slide, or whose cube root needs the slow routine, are evaluated again one at a time by

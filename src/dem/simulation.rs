@@ -569,10 +569,11 @@ impl Simulation {
         nl.ensure_cross(p.len());
         scratch.shares.resize(nl.cross_count(), PairToJ::default());
 
-        // 1. Pair kernel, row by row: each row sums its first particle's force and torque in
-        // registers (gravity first, then the pairs in order, as the gather did before) and
-        // leaves the share of a block-crossing pair's second particle in `shares`. Rows are
-        // split recursively into disjoint slices, so there is no sharing and no allocation.
+        // 1. Pair kernel over blocks of rows, each block's pairs as one stream in list order:
+        // a particle's force and torque are summed in a fixed order (gravity first, then its
+        // pairs in list order) and the share of a block-crossing pair's second particle is
+        // left in `shares`. Blocks are split recursively into disjoint slices, so there is no
+        // sharing and no allocation.
         let mut out_force = std::mem::take(&mut self.particles.force);
         let mut out_torque = std::mem::take(&mut self.particles.torque);
         let p = &self.particles;
