@@ -233,15 +233,21 @@ impl NeighborList {
         // Pairs within touching distance plus skin, j > i, each row sorted by j. Rows are
         // found in blocks (one buffer per block, not per row) and concatenated in order.
         const BLOCK: usize = 512;
+        const KEPT: usize = 64;
         let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(BLOCK))
             .into_par_iter()
             .map(|b| {
                 let (i0, i1) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
                 let mut js: Vec<u32> = Vec::with_capacity(8 * (i1 - i0));
                 let mut ends: Vec<u32> = Vec::with_capacity(i1 - i0);
+                // Candidates kept without branches (both tests are coin tosses for the
+                // predictor): each is written at the end of `kept`, which advances only for
+                // a pair; a full buffer moves to `js`.
+                let mut kept = [0u32; KEPT];
                 for i in i0..i1 {
                     let Sphere { x: pi, r: ri } = spheres[i];
                     let row0 = js.len();
+                    let mut n_kept = 0;
                     let (cx, cy, cz) = grid.cell_coords(&pi);
                     for z in cz.saturating_sub(1)..=(cz + 1).min(grid.dims[2] - 1) {
                         for y in cy.saturating_sub(1)..=(cy + 1).min(grid.dims[1] - 1) {
@@ -252,17 +258,21 @@ impl NeighborList {
                             for &j in
                                 &cell_items[cell_start[c0] as usize..cell_start[c1 + 1] as usize]
                             {
-                                if (j as usize) <= i {
-                                    continue;
-                                }
                                 let sj = &spheres[j as usize];
                                 let cut = ri + sj.r + skin;
-                                if (sj.x - pi).norm_squared() < cut * cut {
-                                    js.push(j);
+                                let pair =
+                                    (j as usize > i) & ((sj.x - pi).norm_squared() < cut * cut);
+                                // n_kept < KEPT always (the buffer moves on when full).
+                                kept[n_kept & (KEPT - 1)] = j;
+                                n_kept += pair as usize;
+                                if n_kept == KEPT {
+                                    js.extend_from_slice(&kept);
+                                    n_kept = 0;
                                 }
                             }
                         }
                     }
+                    js.extend_from_slice(&kept[..n_kept]);
                     js[row0..].sort_unstable();
                     ends.push(js.len() as u32);
                 }
