@@ -519,3 +519,57 @@ impl Grid {
         Some((l, h))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Pairs (i, j > i) within touching distance plus skin, by testing every pair.
+    fn brute_force(spheres: &[Sphere], skin: f64) -> Vec<(u32, u32)> {
+        let mut pairs = Vec::new();
+        for (i, a) in spheres.iter().enumerate() {
+            for (j, b) in spheres.iter().enumerate().skip(i + 1) {
+                let cut = a.r + b.r + skin;
+                if (a.x - b.x).norm_squared() < cut * cut {
+                    pairs.push((i as u32, j as u32));
+                }
+            }
+        }
+        pairs
+    }
+
+    #[test]
+    fn the_list_holds_exactly_the_pairs_in_reach_in_row_order() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // A dense polydisperse cloud, and one large sphere among small ones: its row holds
+        // far more pairs than the build's candidate buffer (64).
+        let cloud: Vec<Sphere> = (0..3000)
+            .map(|_| Sphere {
+                x: Vec3::new(rng.random(), rng.random(), rng.random()) * 0.15,
+                r: rng.random_range(0.004..0.006),
+            })
+            .collect();
+        let mut big = vec![Sphere {
+            x: Vec3::repeat(0.05),
+            r: 0.03,
+        }];
+        big.extend((0..600).map(|_| Sphere {
+            x: Vec3::new(rng.random(), rng.random(), rng.random()) * 0.1,
+            r: 0.002,
+        }));
+        for (spheres, skin) in [(cloud, 0.001), (big, 0.0005)] {
+            let mut nl = NeighborList::new(skin);
+            nl.build(&spheres, &[]);
+            let listed: Vec<(u32, u32)> =
+                nl.pair_i.iter().copied().zip(nl.pair_j.clone()).collect();
+            let expected = brute_force(&spheres, skin);
+            assert!(expected.len() > 100, "{} pairs", expected.len());
+            assert_eq!(listed, expected);
+            let widest = (0..spheres.len())
+                .map(|i| nl.row_start[i + 1] - nl.row_start[i])
+                .max();
+            assert!(widest > Some(64) || skin == 0.001, "widest row {widest:?}");
+        }
+    }
+}
