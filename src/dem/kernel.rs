@@ -83,7 +83,7 @@ pub(crate) const BATCH: usize = 64;
 /// covers about one chunk; 24–128 measured alike, all better than none).
 const PREFETCH_PAIRS: usize = 32;
 
-/// Pairs of a row range-tested together (a power of two).
+/// Pairs of a block range-tested together (a power of two).
 const ROW_CHUNK: usize = 32;
 
 /// Inputs of the pair kernel, shared by every task.
