@@ -558,7 +558,8 @@ mod tests {
             x: Vec3::new(rng.random(), rng.random(), rng.random()) * 0.1,
             r: 0.002,
         }));
-        for (spheres, skin) in [(cloud, 0.001), (big, 0.0005)] {
+        // `wide`: the case whose widest row must exceed the buffer.
+        for (spheres, skin, wide) in [(cloud, 0.001, false), (big, 0.0005, true)] {
             let mut nl = NeighborList::new(skin);
             nl.build(&spheres, &[]);
             let listed: Vec<(u32, u32)> =
@@ -569,7 +570,7 @@ mod tests {
             let widest = (0..spheres.len())
                 .map(|i| nl.row_start[i + 1] - nl.row_start[i])
                 .max();
-            assert!(widest > Some(64) || skin == 0.001, "widest row {widest:?}");
+            assert!(!wide || widest > Some(64), "widest row {widest:?}");
         }
     }
 }
