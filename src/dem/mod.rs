@@ -10,6 +10,7 @@ pub mod neighbor;
 pub mod particles;
 pub mod simulation;
 pub mod surface;
+mod wall_reach;
 
 pub use material::{Material, MaterialSet, PairCoefficients};
 pub use mesh::{TriMesh, Vec3};

@@ -19,6 +19,7 @@ use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
 use crate::dem::particles::Particles;
 use crate::dem::surface::{MovingMesh, PlaneWall, closest_point_on_triangle};
+use crate::dem::wall_reach::WallReach;
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -133,6 +134,8 @@ struct Scratch {
     laws: Vec<LawConstants>,
     /// The wall-slot counts being written by the gather (swapped with the state's).
     slot_count_next: Vec<u8>,
+    /// Which particles the gather tests against the plane walls.
+    wall_reach: WallReach,
 }
 
 impl Scratch {
@@ -630,9 +633,15 @@ impl Simulation {
         // opening kick and drift into the packed records.
         let nl = &self.neighbors;
         let scratch = &mut self.scratch;
+        let skin = nl.skin;
+        let (sphere, walls) = (&scratch.sphere, &self.walls);
+        scratch
+            .wall_reach
+            .refresh(sphere, walls, gap, skin, nl.builds);
         let shares = &scratch.shares;
         let bounds = Boundaries {
             materials,
+            reach: &scratch.wall_reach,
             walls: &self.walls,
             meshes: &self.meshes,
             nl,
@@ -938,6 +947,8 @@ struct Touch {
 /// What wall and mesh contacts read besides the particle.
 struct Boundaries<'a> {
     materials: &'a MaterialSet,
+    /// Which particles may touch a wall.
+    reach: &'a WallReach,
     walls: &'a [PlaneWall],
     meshes: &'a [MovingMesh],
     nl: &'a NeighborList,
@@ -957,10 +968,11 @@ impl Boundaries<'_> {
         let range = s.r + self.gap;
         count == 0
             && self.nl.triangles(i).is_empty()
-            && self
-                .walls
-                .iter()
-                .all(|wall| (s.x - wall.point).dot(&wall.normal) >= range)
+            && (!self.reach.may_touch(i)
+                || self
+                    .walls
+                    .iter()
+                    .all(|wall| (s.x - wall.point).dot(&wall.normal) >= range))
     }
 
     /// Wall and mesh contacts of particle `i`: finds them (one per smooth surface), carries
