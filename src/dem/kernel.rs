@@ -83,8 +83,55 @@ pub(crate) const BATCH: usize = 64;
 /// covers about one chunk; 24–128 measured alike, all better than none).
 const PREFETCH_PAIRS: usize = 32;
 
-/// Pairs of a block range-tested together (a power of two).
+/// Pairs of a block range-tested together (the bits of a `u32` mask).
 const ROW_CHUNK: usize = 32;
+
+/// The set bits of `m`, lowest first.
+#[inline(always)]
+fn bits(mut m: u32) -> impl Iterator<Item = usize> {
+    std::iter::from_fn(move || {
+        (m != 0).then(|| {
+            let l = m.trailing_zeros() as usize;
+            m &= m - 1;
+            l
+        })
+    })
+}
+
+/// Two masks of the pairs `(pi[l], pj[l])` (at most [`ROW_CHUNK`]): bit `l` set in the
+/// first when the spheres are closer than their radii plus `gap` (in range), in the second
+/// when they are not clearly overlapping (near or beyond touching: the law may give no force).
+#[inline(always)]
+fn range_mask(sphere: &[Sphere], pi: &[u32], pj: &[u32], gap: f64) -> (u32, u32) {
+    let n = pi.len().min(pj.len()).min(ROW_CHUNK);
+    let (mut mask, mut touching) = (0, 0);
+    let mut l = 0;
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        // One bounds check for the chunk instead of one per record.
+        let last = pi[..n].iter().chain(&pj[..n]).fold(0, |a, &b| a.max(b));
+        if n > 0 && (last as usize) < sphere.len() {
+            while l + 4 <= n {
+                // In bounds: every index is at most `last`.
+                let rows = |p: &[u32]| {
+                    [0, 1, 2, 3].map(|c| sphere.as_ptr().wrapping_add(p[l + c] as usize).cast())
+                };
+                // SAFETY: pointers to whole records (32-byte aligned) within `sphere`.
+                let (m, t) = unsafe { avx::in_range4(rows(pi), rows(pj), gap) };
+                (mask, touching) = (mask | m << l, touching | t << l);
+                l += 4;
+            }
+        }
+    }
+    for l in l..n {
+        let (si, sj) = (&sphere[pi[l] as usize], &sphere[pj[l] as usize]);
+        let (touch, dist2) = (si.r + sj.r, (si.x - sj.x).norm_squared());
+        let reach = touch + gap;
+        mask |= ((dist2 < reach * reach) as u32) << l;
+        touching |= ((dist2 >= touch * touch * (1.0 - 1e-9)) as u32) << l;
+    }
+    (mask, touching)
+}
 
 /// Inputs of the pair kernel, shared by every task.
 pub(crate) struct PairKernel<'a> {
@@ -120,8 +167,8 @@ struct PairInput {
     rj: f64,
     mi: f64,
     mj: f64,
-    vi: Vec3,
-    vj: Vec3,
+    /// v_i − v_j.
+    dv: Vec3,
     wi: Vec3,
     wj: Vec3,
     /// 1/|ω_i|, 1/|ω_j|.
@@ -149,7 +196,7 @@ fn geometry(q: &PairInput) -> (ContactGeometry, f64, f64) {
     let delta = q.ri + q.rj - dist;
     let arm_i = q.ri - 0.5 * delta;
     let arm_j = q.rj - 0.5 * delta;
-    let v_rel = q.vi - q.vj - (q.wi * arm_i + q.wj * arm_j).cross(&n);
+    let v_rel = q.dv - (q.wi * arm_i + q.wj * arm_j).cross(&n);
     let g = ContactGeometry {
         overlap: delta,
         normal: n,
@@ -231,16 +278,14 @@ fn set3(c: &mut Col3, k: usize, v: &Vec3) {
     c[2][k] = v.z;
 }
 
-/// The inputs of up to [`BATCH`] contacts.
+/// The inputs of up to [`BATCH`] contacts (see [`PairInput`]).
 struct BatchIn {
     d: Col3,
-    dist2: Col,
     ri: Col,
     rj: Col,
     mi: Col,
     mj: Col,
-    vi: Col3,
-    vj: Col3,
+    dv: Col3,
     wi: Col3,
     wj: Col3,
     si: Col,
@@ -307,8 +352,6 @@ pub(crate) struct Batch {
     second: [u32; BATCH],
     /// Index of the contact's law constants in the kernel's table.
     law: [u32; BATCH],
-    any_jkr: bool,
-    any_hertz: bool,
     input: BatchIn,
     mid: BatchMid,
     out: BatchOut,
@@ -321,8 +364,6 @@ impl Batch {
     /// Empty again (the columns keep stale values: only the first `n` contacts are read).
     fn clear(&mut self) {
         self.n = 0;
-        self.any_jkr = false;
-        self.any_hertz = false;
     }
 
     fn new() -> Self {
@@ -332,17 +373,13 @@ impl Batch {
             row: [0; BATCH],
             second: [0; BATCH],
             law: [0; BATCH],
-            any_jkr: false,
-            any_hertz: false,
             input: BatchIn {
                 d: Z3,
-                dist2: Z,
                 ri: Z,
                 rj: Z,
                 mi: Z,
                 mj: Z,
-                vi: Z3,
-                vj: Z3,
+                dv: Z3,
                 wi: Z3,
                 wj: Z3,
                 si: Z,
@@ -380,30 +417,59 @@ impl Batch {
         }
     }
 
-    /// Adds a contact whose law is `laws[law]` (`q.law` is not copied: see [`Batch::evaluate`]).
-    fn push(&mut self, pair: usize, row: usize, second: usize, law: usize, q: &PairInput) {
-        let k = self.n;
+    /// Adds a contact whose law is `laws[law]`; its inputs are copied by [`Batch::fill`].
+    #[inline(always)]
+    fn push(&mut self, pair: usize, row: usize, second: usize, law: usize) {
+        let k = self.n & (BATCH - 1);
         self.pair[k] = pair as u32;
         self.row[k] = row as u32;
         self.second[k] = second as u32;
         self.law[k] = law as u32;
-        self.any_jkr |= q.law.jkr();
-        self.any_hertz |= !q.law.jkr();
-        let b = &mut self.input;
-        set3(&mut b.d, k, &q.d);
-        b.dist2[k] = q.dist2;
-        b.ri[k] = q.ri;
-        b.rj[k] = q.rj;
-        b.mi[k] = q.mi;
-        b.mj[k] = q.mj;
-        set3(&mut b.vi, k, &q.vi);
-        set3(&mut b.vj, k, &q.vj);
-        set3(&mut b.wi, k, &q.wi);
-        set3(&mut b.wj, k, &q.wj);
-        b.si[k] = q.si;
-        b.sj[k] = q.sj;
-        set3(&mut b.xi, k, &q.xi);
         self.n += 1;
+    }
+
+    /// Copies the inputs of the pushed contacts from the records of rows `i0 + row` and
+    /// `i0 + second` and the springs of the task's pairs `pair`: a transpose from records
+    /// to columns, four contacts at a time where the processor has 256-bit vectors (field
+    /// by field, a contact costs two dozen scalar stores).
+    fn fill(&mut self, i0: usize, sphere: &[Sphere], motion: &[Motion], history: &[Vec3]) {
+        let n = self.n.min(BATCH);
+        let mut k = 0;
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+        {
+            // One bounds check for the batch instead of one per record.
+            let last = self.row[..n]
+                .iter()
+                .chain(&self.second[..n])
+                .fold(0, |a, &b| a.max(b));
+            if n > 0 && i0 + (last as usize) < sphere.len().min(motion.len()) {
+                while k + 4 <= n {
+                    let at = |r: &[u32; BATCH]| [0, 1, 2, 3].map(|l| i0 + r[k + l] as usize);
+                    let (i, j) = (at(&self.row), at(&self.second));
+                    let s = |p: [usize; 4]| p.map(|p| sphere.as_ptr().wrapping_add(p).cast());
+                    let m = |p: [usize; 4]| p.map(|p| motion.as_ptr().wrapping_add(p).cast());
+                    // SAFETY: pointers to whole records (32 or 64-byte aligned) within the
+                    // slices (every index is at most `i0 + last`), and `k + 4 <= BATCH`.
+                    unsafe { avx::fill4(&mut self.input, k, s(i), s(j), m(i), m(j)) };
+                    for l in k..k + 4 {
+                        set3(&mut self.input.xi, l, &history[self.pair[l] as usize]);
+                    }
+                    k += 4;
+                }
+            }
+        }
+        let b = &mut self.input;
+        for k in k..n {
+            let (i, j) = (i0 + self.row[k] as usize, i0 + self.second[k] as usize);
+            let (si, hi, sj, hj) = (&sphere[i], &motion[i], &sphere[j], &motion[j]);
+            set3(&mut b.d, k, &(si.x - sj.x));
+            (b.ri[k], b.rj[k], b.mi[k], b.mj[k]) = (si.r, sj.r, hi.m, hj.m);
+            set3(&mut b.dv, k, &(hi.v - hj.v));
+            set3(&mut b.wi, k, &hi.w);
+            set3(&mut b.wj, k, &hj.w);
+            (b.si[k], b.sj[k]) = (hi.s, hj.s);
+            set3(&mut b.xi, k, &history[self.pair[k] as usize]);
+        }
     }
 
     /// Runs the law over the batch. A batch whose contacts share one law (the usual case:
@@ -414,10 +480,13 @@ impl Batch {
         let first = self.law[0];
         let law = &laws[first as usize];
         if self.law[..n].iter().all(|&l| l == first) {
-            return self.run::<true>(law, dt);
+            return self.run::<true>(law, law.jkr(), !law.jkr(), dt);
         }
         let b = &mut self.input;
+        let (mut any_jkr, mut any_hertz) = (false, false);
         for (k, &l) in self.law[..n].iter().enumerate() {
+            let jkr = laws[l as usize].jkr();
+            (any_jkr, any_hertz) = (any_jkr | jkr, any_hertz | !jkr);
             let (l, f) = (&laws[l as usize].pair, &laws[l as usize].factors);
             b.e_star[k] = l.e_star;
             b.g_star[k] = l.g_star;
@@ -429,13 +498,13 @@ impl Batch {
             b.sqrt_pi_gamma_e[k] = f.sqrt_pi_gamma_e;
             b.sqrt_st_over_sn[k] = f.sqrt_st_over_sn;
         }
-        self.run::<false>(law, dt);
+        self.run::<false>(law, any_jkr, any_hertz, dt);
     }
 
     /// [`evaluate`] for the normal laws present in the batch.
-    fn run<const UNIFORM: bool>(&mut self, law: &LawConstants, dt: f64) {
+    fn run<const UNIFORM: bool>(&mut self, law: &LawConstants, jkr: bool, hertz: bool, dt: f64) {
         let (n, input, mid, out) = (self.n, &self.input, &mut self.mid, &mut self.out);
-        match (self.any_jkr, self.any_hertz) {
+        match (jkr, hertz) {
             (true, false) => evaluate::<JKR, UNIFORM>(input, law, mid, out, n, dt),
             (false, _) => evaluate::<HERTZ, UNIFORM>(input, law, mid, out, n, dt),
             (true, true) => evaluate::<MIXED, UNIFORM>(input, law, mid, out, n, dt),
@@ -447,15 +516,15 @@ impl BatchIn {
     /// Contact `k` with the law `law`.
     #[inline(always)]
     fn get_with(&self, k: usize, law: LawConstants) -> PairInput {
+        let d = get3(&self.d, k);
         PairInput {
-            d: get3(&self.d, k),
-            dist2: self.dist2[k],
+            d,
+            dist2: d.norm_squared(),
             ri: self.ri[k],
             rj: self.rj[k],
             mi: self.mi[k],
             mj: self.mj[k],
-            vi: get3(&self.vi, k),
-            vj: get3(&self.vj, k),
+            dv: get3(&self.dv, k),
             wi: get3(&self.wi, k),
             wj: get3(&self.wj, k),
             si: self.si[k],
@@ -582,6 +651,7 @@ impl PairKernel<'_> {
             return if b.0 > a.0 { b } else { a };
         }
         let mut out = Slices {
+            row_base: i0,
             base: self.row_start[i0] as usize,
             slot_base: self.block_slot_start[i0 / ROW_BLOCK] as usize,
             history,
@@ -611,75 +681,47 @@ impl PairKernel<'_> {
         let (p0, p1) = (self.row_start[i0] as usize, self.row_start[i1] as usize);
         for c0 in (p0..p1).step_by(ROW_CHUNK) {
             let c1 = (c0 + ROW_CHUNK).min(p1);
-            // First the range test alone, without branches: whether a pair is in range
-            // is a coin toss for the branch predictor, and a loop without branches keeps
-            // many neighbour loads in flight. Then the pairs out of range forget their
-            // springs (stores only: their history is not read).
-            let mut near = [0u32; ROW_CHUNK];
-            let mut far = [0u32; ROW_CHUNK];
-            let (mut n_near, mut n_far) = (0, 0);
-            for k in c0..c1 {
-                if let Some(&a) = self.pair_j.get(k + PREFETCH_PAIRS) {
-                    // Addresses only (a prefetch reads nothing): no bounds check needed.
-                    let a = a as usize;
-                    crate::dem::prefetch(sphere.as_ptr().wrapping_add(a).cast());
-                    crate::dem::prefetch(motion.as_ptr().wrapping_add(a).cast());
-                }
-                let (i, j) = (self.pair_i[k] as usize, self.pair_j[k] as usize);
-                let (si, sj) = (&sphere[i], &sphere[j]);
-                let reach = si.r + sj.r + self.gap;
-                let in_range = (si.x - sj.x).norm_squared() < reach * reach;
-                // The counts stay below ROW_CHUNK; the mask only spares a bounds check.
-                near[n_near & (ROW_CHUNK - 1)] = k as u32;
-                n_near += in_range as usize;
-                far[n_far & (ROW_CHUNK - 1)] = (k - out.base) as u32;
-                n_far += !in_range as usize;
-                if j >= i1 {
-                    // A block-crossing share is written again if the pair has a force.
-                    out.shares[self.cross_slot[k] as usize - out.slot_base] = PairToJ::default();
-                }
+            // First the range test alone, without branches (whether a pair is in range is
+            // a coin toss for the branch predictor), as a bit mask; then the pairs out of
+            // range forget their springs (stores only: their history is not read), and
+            // the shares of block-crossing pairs are cleared (written again if the pair
+            // has a force).
+            let (pi, pj) = (&self.pair_i[c0..c1], &self.pair_j[c0..c1]);
+            let len = self.pair_j.len();
+            for &a in &self.pair_j[(c0 + PREFETCH_PAIRS).min(len)..(c1 + PREFETCH_PAIRS).min(len)] {
+                // Addresses only (a prefetch reads nothing): no bounds check needed.
+                let a = a as usize;
+                crate::dem::prefetch(sphere.as_ptr().wrapping_add(a).cast());
+                crate::dem::prefetch(motion.as_ptr().wrapping_add(a).cast());
             }
-            for &k in &far[..n_far] {
-                out.history[k as usize] = Vec3::zeros();
+            let (in_range, touching) = range_mask(sphere, pi, pj, self.gap);
+            let all = u32::MAX >> (ROW_CHUNK - (c1 - c0));
+            let crossing = pj
+                .iter()
+                .enumerate()
+                .fold(0u32, |m, (l, &j)| m | ((j as usize >= i1) as u32) << l);
+            for l in bits(crossing) {
+                out.shares[self.cross_slot[c0 + l] as usize - out.slot_base] = PairToJ::default();
             }
-            for &k in &near[..n_near] {
-                let k = k as usize;
+            for l in bits(all & !in_range) {
+                out.history[c0 + l - out.base] = Vec3::zeros();
+            }
+            for l in bits(in_range) {
+                let k = c0 + l;
                 let (i, j) = (self.pair_i[k] as usize, self.pair_j[k] as usize);
-                let (si, hi) = (&sphere[i], &motion[i]);
-                let (sj, hj) = (&sphere[j], &motion[j]);
-                let (ri, rj) = (si.r, sj.r);
                 let kl = k - out.base;
-                let d = si.x - sj.x;
-                let dist2 = d.norm_squared();
-                let law_index = self.material[i] as usize * self.n_mat + self.material[j] as usize;
-                let law = self.laws[law_index];
-                let touch = ri + rj;
-                // Near or beyond touching (rare): decide exactly as the scalar law would
-                // whether the pair exerts a force at all.
-                if dist2 >= touch * touch * (1.0 - 1e-9) {
-                    let delta = ri + rj - dist2.sqrt();
-                    if !contact::in_force(&law, delta, ri * rj / (ri + rj)) {
+                let law = self.material[i] as usize * self.n_mat + self.material[j] as usize;
+                if touching >> l & 1 != 0 {
+                    // Near or beyond touching (rare): decide exactly as the scalar law would
+                    // whether the pair exerts a force at all.
+                    let (si, sj) = (&sphere[i], &sphere[j]);
+                    let delta = si.r + sj.r - (si.x - sj.x).norm_squared().sqrt();
+                    if !contact::in_force(&self.laws[law], delta, si.r * sj.r / (si.r + sj.r)) {
                         out.history[kl] = Vec3::zeros();
                         continue;
                     }
                 }
-                let q = PairInput {
-                    d,
-                    dist2,
-                    ri,
-                    rj,
-                    mi: hi.m,
-                    mj: hj.m,
-                    vi: hi.v,
-                    vj: hj.v,
-                    wi: hi.w,
-                    wj: hj.w,
-                    si: hi.s,
-                    sj: hj.s,
-                    xi: out.history[kl],
-                    law,
-                };
-                batch.push(kl, i - i0, j - i0, law_index, &q);
+                batch.push(kl, i - i0, j - i0, law);
                 if batch.n == BATCH {
                     self.flush(batch, out);
                 }
@@ -694,6 +736,7 @@ impl PairKernel<'_> {
         if n == 0 {
             return;
         }
+        b.fill(out.row_base, self.sphere, self.motion, out.history);
         b.evaluate(self.laws, self.dt);
         for k in 0..n {
             let kl = b.pair[k] as usize;
@@ -756,6 +799,8 @@ impl PairKernel<'_> {
 
 /// A task's share of the outputs (local indices) and its worst overlap so far.
 struct Slices<'a> {
+    /// Index of the first row of the slices.
+    row_base: usize,
     /// Global index of the first pair of the slices.
     base: usize,
     /// Global index of the first share slot of the slices.
@@ -781,6 +826,114 @@ impl Worst {
         radius: 1.0,
         pair: usize::MAX,
     };
+}
+
+/// The range test and the batch's fill, four pairs at a time, with 256-bit vectors.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+mod avx {
+    use super::{BatchIn, Col};
+    use std::arch::x86_64::*;
+
+    /// Four rows of four doubles (`p[c]`, 16-byte aligned) as four columns.
+    ///
+    /// # Safety
+    /// Each `p[c]` points at four readable, 16-byte aligned doubles.
+    #[inline(always)]
+    unsafe fn transpose(p: [*const f64; 4]) -> [__m256d; 4] {
+        // SAFETY: see the function's contract.
+        unsafe {
+            let pair = |a: *const f64, b: *const f64| {
+                _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_load_pd(a)), _mm_load_pd(b))
+            };
+            let (lo02, lo13) = (pair(p[0], p[2]), pair(p[1], p[3]));
+            let (hi02, hi13) = (
+                pair(p[0].add(2), p[2].add(2)),
+                pair(p[1].add(2), p[3].add(2)),
+            );
+            [
+                _mm256_unpacklo_pd(lo02, lo13),
+                _mm256_unpackhi_pd(lo02, lo13),
+                _mm256_unpacklo_pd(hi02, hi13),
+                _mm256_unpackhi_pd(hi02, hi13),
+            ]
+        }
+    }
+
+    /// The masks of [`super::range_mask`] for spheres `si[l]`, `sj[l]`: the scalar test's
+    /// operations, in its order, lane by lane.
+    ///
+    /// # Safety
+    /// `si`, `sj` point at [`super::Sphere`]s.
+    #[inline(always)]
+    pub(super) unsafe fn in_range4(
+        si: [*const f64; 4],
+        sj: [*const f64; 4],
+        gap: f64,
+    ) -> (u32, u32) {
+        // SAFETY: see the function's contract; the rest is lane-wise arithmetic.
+        unsafe {
+            let (a, b) = (transpose(si), transpose(sj));
+            let d = [0, 1, 2].map(|c| _mm256_sub_pd(a[c], b[c]));
+            let sq = d.map(|d| _mm256_mul_pd(d, d));
+            let dist2 = _mm256_add_pd(_mm256_add_pd(sq[0], sq[1]), sq[2]);
+            let touch = _mm256_add_pd(a[3], b[3]);
+            let reach = _mm256_add_pd(touch, _mm256_set1_pd(gap));
+            let lt = _mm256_cmp_pd::<_CMP_LT_OQ>(dist2, _mm256_mul_pd(reach, reach));
+            let touch2 = _mm256_mul_pd(_mm256_mul_pd(touch, touch), _mm256_set1_pd(1.0 - 1e-9));
+            let ge = _mm256_cmp_pd::<_CMP_GE_OQ>(dist2, touch2);
+            (_mm256_movemask_pd(lt) as u32, _mm256_movemask_pd(ge) as u32)
+        }
+    }
+
+    #[inline(always)]
+    fn store(c: &mut Col, k: usize, v: __m256d) {
+        let c = &mut c[k..k + 4];
+        // SAFETY: `c` holds four doubles.
+        unsafe { _mm256_storeu_pd(c.as_mut_ptr(), v) }
+    }
+
+    /// Contacts `k..k + 4` of a batch from the records of their particles: spheres
+    /// `(x, r)` and motions `(v, m, w, 1/|ω|)` of the first (`si`, `mi`) and second (`sj`,
+    /// `mj`). The differences are the scalar fill's, lane by lane.
+    ///
+    /// # Safety
+    /// `si`, `sj` point at [`super::Sphere`]s, `mi`, `mj` at [`super::Motion`]s.
+    #[inline(always)]
+    pub(super) unsafe fn fill4(
+        b: &mut BatchIn,
+        k: usize,
+        si: [*const f64; 4],
+        sj: [*const f64; 4],
+        mi: [*const f64; 4],
+        mj: [*const f64; 4],
+    ) {
+        let spin = |p: [*const f64; 4]| p.map(|p| p.wrapping_add(4));
+        // SAFETY: see the function's contract (a motion is eight doubles: v, m, w, 1/|ω|).
+        let (xi, xj, vi, vj, wi, wj) = unsafe {
+            (
+                transpose(si),
+                transpose(sj),
+                transpose(mi),
+                transpose(mj),
+                transpose(spin(mi)),
+                transpose(spin(mj)),
+            )
+        };
+        for c in 0..3 {
+            // SAFETY: lane-wise arithmetic.
+            let (d, dv) = unsafe { (_mm256_sub_pd(xi[c], xj[c]), _mm256_sub_pd(vi[c], vj[c])) };
+            store(&mut b.d[c], k, d);
+            store(&mut b.dv[c], k, dv);
+            store(&mut b.wi[c], k, wi[c]);
+            store(&mut b.wj[c], k, wj[c]);
+        }
+        store(&mut b.ri, k, xi[3]);
+        store(&mut b.rj, k, xj[3]);
+        store(&mut b.mi, k, vi[3]);
+        store(&mut b.mj, k, vj[3]);
+        store(&mut b.si, k, wi[3]);
+        store(&mut b.sj, k, wj[3]);
+    }
 }
 
 #[cfg(test)]
@@ -825,8 +978,7 @@ mod tests {
                     rj,
                     mi: 2580.0 * 4.19 * ri.powi(3),
                     mj: 2580.0 * 4.19 * rj.powi(3),
-                    vi: vi * 0.2,
-                    vj: vj * 0.2,
+                    dv: vi * 0.2 - vj * 0.2,
                     wi: wi * 50.0,
                     wj: -wi * 30.0,
                     si: 1.0 / (wi * 50.0).norm(),
@@ -840,6 +992,21 @@ mod tests {
                 }
             })
             .collect()
+    }
+
+    impl Batch {
+        /// Adds contact `k` with its inputs as given.
+        fn push_input(&mut self, k: usize, law: usize, q: &PairInput) {
+            self.push(k, 0, 1 << 20, law);
+            let b = &mut self.input;
+            set3(&mut b.d, k, &q.d);
+            (b.ri[k], b.rj[k], b.mi[k], b.mj[k]) = (q.ri, q.rj, q.mi, q.mj);
+            set3(&mut b.dv, k, &q.dv);
+            set3(&mut b.wi, k, &q.wi);
+            set3(&mut b.wj, k, &q.wj);
+            (b.si[k], b.sj[k]) = (q.si, q.sj);
+            set3(&mut b.xi, k, &q.xi);
+        }
     }
 
     #[test]
@@ -860,7 +1027,7 @@ mod tests {
             for chunk in pairs.chunks(BATCH) {
                 let mut b = Batch::new();
                 for (k, q) in chunk.iter().enumerate() {
-                    b.push(k, 0, 1 << 20, q.law.jkr() as usize, q);
+                    b.push_input(k, q.law.jkr() as usize, q);
                 }
                 b.evaluate(&laws, dt);
                 for (k, q) in chunk.iter().enumerate() {
@@ -898,6 +1065,80 @@ mod tests {
             vector > 200 && fallback > 20 && sliding > 20,
             "{vector} batched, {fallback} scalar, {sliding} of them sliding"
         );
+    }
+
+    /// Random records, some pairs overlapping, some near touching, some far apart.
+    fn random_records(n: usize, seed: u64) -> (Vec<Sphere>, Vec<Motion>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut v = |s: f64| Vec3::new(rng.random(), rng.random(), rng.random()) * s;
+        (0..n)
+            .map(|k| {
+                // Clustered, so that many pairs are within range.
+                let x = v(0.012) + Vec3::repeat(0.02 * (k % 2) as f64);
+                packed(x, 0.004 + v(0.0004).x, v(0.2), 1e-3 + v(1e-4).x, v(50.0))
+            })
+            .unzip()
+    }
+
+    #[test]
+    fn vector_range_test_is_the_scalar_one() {
+        let (sphere, _) = random_records(40, 11);
+        let pairs: Vec<(u32, u32)> = (0..40u32)
+            .flat_map(|i| (i + 1..40).map(move |j| (i, j)))
+            .collect();
+        let (mut near, mut touching) = (0, 0);
+        for chunk in pairs.chunks(ROW_CHUNK - 1) {
+            let (pi, pj): (Vec<u32>, Vec<u32>) = chunk.iter().copied().unzip();
+            let gap = 2e-4;
+            let (m, t) = range_mask(&sphere, &pi, &pj, gap);
+            for (l, (&i, &j)) in pi.iter().zip(&pj).enumerate() {
+                let (si, sj) = (&sphere[i as usize], &sphere[j as usize]);
+                let dist2 = (si.x - sj.x).norm_squared();
+                let reach = si.r + sj.r + gap;
+                let touch = si.r + sj.r;
+                assert_eq!(
+                    m >> l & 1 == 1,
+                    dist2 < reach * reach,
+                    "range, pair {i} {j}"
+                );
+                assert_eq!(t >> l & 1 == 1, dist2 >= touch * touch * (1.0 - 1e-9));
+                near += (dist2 < reach * reach) as usize;
+                touching += (dist2 < reach * reach && dist2 >= touch * touch * 0.99) as usize;
+            }
+            assert_eq!(m >> pi.len(), 0, "no bits past the chunk");
+        }
+        assert!(
+            near > 100 && touching > 5,
+            "{near} in range, {touching} near touching"
+        );
+    }
+
+    #[test]
+    fn batch_fill_copies_the_records() {
+        let (sphere, motion) = random_records(40, 12);
+        let history: Vec<Vec3> = (0..100).map(|k| Vec3::repeat(k as f64 * 1e-6)).collect();
+        let mut b = Batch::new();
+        // An odd count: groups of four and a remainder.
+        let contacts: Vec<(usize, usize, usize)> =
+            (0..23).map(|k| (3 * k + 1, k % 7, 7 + k)).collect();
+        for &(pair, row, second) in &contacts {
+            b.push(pair, row, second, 0);
+        }
+        let i0 = 2;
+        b.fill(i0, &sphere, &motion, &history);
+        let bits = |v: Vec3| v.map(f64::to_bits);
+        for (k, &(pair, row, second)) in contacts.iter().enumerate() {
+            let (i, j) = (i0 + row, i0 + second);
+            let q = b.input.get_with(k, law(0.0));
+            assert_eq!(bits(q.d), bits(sphere[i].x - sphere[j].x), "contact {k}");
+            assert_eq!(bits(q.dv), bits(motion[i].v - motion[j].v));
+            assert_eq!(bits(q.wi), bits(motion[i].w));
+            assert_eq!(bits(q.wj), bits(motion[j].w));
+            assert_eq!((q.ri, q.rj), (sphere[i].r, sphere[j].r));
+            assert_eq!((q.mi, q.mj), (motion[i].m, motion[j].m));
+            assert_eq!((q.si, q.sj), (motion[i].s, motion[j].s));
+            assert_eq!(bits(q.xi), bits(history[pair]));
+        }
     }
 
     #[test]
