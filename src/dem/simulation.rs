@@ -483,6 +483,7 @@ impl Simulation {
     /// were edited): packed records of the drifted state, particles unchanged.
     fn kick_drift(&mut self, h: f64, dt: f64) -> Predicted {
         let domain = (self.config.domain_min, self.config.domain_max);
+        let limits = Domain::new(domain);
         let p = &self.particles;
         let reference = self.neighbors.reference_positions(p.len());
         let (bad, moved2) = self
@@ -502,7 +503,7 @@ impl Simulation {
                     dt,
                 );
                 fill_inverse_spins(std::slice::from_mut(m));
-                drift_check(i, &s.x, &domain, reference)
+                drift_check(i, &s.x, &limits, reference.map(|r| &r[i]))
             })
             .reduce(|| (usize::MAX, 0.0), merge_drift);
         Predicted {
@@ -650,6 +651,7 @@ impl Simulation {
         };
         let max_overlap = self.config.max_overlap_fraction;
         let domain = (self.config.domain_min, self.config.domain_max);
+        let limits = Domain::new(domain);
         let (h, dt) = (0.5 * dt_history, dt_history);
         let n = self.particles.len();
         // Move the outputs out so the inputs can be borrowed alongside them.
@@ -680,19 +682,27 @@ impl Simulation {
             .zip(new_count.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(c, ((((q, sphere), motion), slots), new))| {
-                // A plain loop per chunk: the report stays in registers.
+                // A plain loop per chunk: the report stays in registers. Every slice cut to
+                // the chunk's length, so that indexing them needs no bounds checks.
                 let mut report = GatherReport::NONE;
-                for k in 0..sphere.len() {
-                    let i = c * CHUNK + k;
+                let n = sphere.len();
+                let i0 = c * CHUNK;
+                let (motion, slots, new) = (&mut motion[..n], &mut slots[..n], &mut new[..n]);
+                let (qx, qv, qw) = (&mut q.x[..n], &mut q.v[..n], &mut q.w[..n]);
+                let (qf, qt) = (&mut q.f[..n], &mut q.t[..n]);
+                let old = &old_count[i0..i0 + n];
+                let reference = reference.map(|r| &r[i0..i0 + n]);
+                for k in 0..n {
+                    let i = i0 + k;
                     if old_count.get(i + AHEAD).is_some_and(|&c| c > 0) {
                         let at =
                             slots_at + (i + AHEAD) * std::mem::size_of::<[WallSlot; WALL_SLOTS]>();
                         crate::dem::prefetch(at as *const u8);
                     }
-                    new[k] = old_count[i];
+                    new[k] = old[k];
                     let (s, m) = (&mut sphere[k], &mut motion[k]);
                     let (mut force, mut torque) =
-                        add_second_shares(q.f[k], q.t[k], nl.cross_shares(i), shares);
+                        add_second_shares(qf[k], qt[k], nl.cross_shares(i), shares);
                     let worst = if bounds.nothing_near(i, s, new[k]) {
                         0.0
                     } else {
@@ -702,15 +712,16 @@ impl Simulation {
                     if worst > report.worst {
                         (report.worst, report.worst_at) = (worst, i);
                     }
-                    q.f[k] = force;
-                    q.t[k] = torque;
+                    qf[k] = force;
+                    qt[k] = torque;
                     if integrate {
                         let (x, mass, r) = (s.x, m.m, s.r);
                         let v = m.v + force * (h / mass);
                         let w = m.w + torque * (h / (0.4 * mass * r * r));
-                        (q.x[k], q.v[k], q.w[k]) = (x, v, w);
+                        (qx[k], qv[k], qw[k]) = (x, v, w);
                         (*s, *m) = drifted(x, v, w, &force, &torque, mass, r, h, dt);
-                        let (bad, moved2) = drift_check(i, &s.x, &domain, reference);
+                        let reference = reference.map(|r| &r[k]);
+                        let (bad, moved2) = drift_check(i, &s.x, &limits, reference);
                         report.bad = report.bad.min(bad);
                         report.moved2 = report.moved2.max(moved2);
                     }
@@ -891,23 +902,36 @@ fn drifted(
 }
 
 /// Whether particle `i`, drifted to `x`, is finite and inside the domain (`usize::MAX` if so,
-/// else `i`), and its squared displacement since the neighbour build.
+/// else `i`), and its squared displacement since the neighbour build (from `reference`, its
+/// position then).
 #[inline(always)]
-fn drift_check(
-    i: usize,
-    x: &Vec3,
-    (lo, hi): &(Vec3, Vec3),
-    reference: Option<&[Vec3]>,
-) -> (usize, f64) {
-    let ok = x.iter().all(|c| c.is_finite())
+fn drift_check(i: usize, x: &Vec3, domain: &Domain, reference: Option<&Vec3>) -> (usize, f64) {
+    let (lo, hi) = (&domain.lo, &domain.hi);
+    // Inside finite bounds is finite (a NaN fails every comparison).
+    let ok = (domain.finite || x.iter().all(|c| c.is_finite()))
         && x.x >= lo.x
         && x.y >= lo.y
         && x.z >= lo.z
         && x.x <= hi.x
         && x.y <= hi.y
         && x.z <= hi.z;
-    let moved2 = reference.map_or(0.0, |r| (*x - r[i]).norm_squared());
+    let moved2 = reference.map_or(0.0, |r| (*x - r).norm_squared());
     (if ok { usize::MAX } else { i }, moved2)
+}
+
+/// The domain's bounds as [`drift_check`] reads them.
+struct Domain {
+    lo: Vec3,
+    hi: Vec3,
+    /// Both bounds finite.
+    finite: bool,
+}
+
+impl Domain {
+    fn new((lo, hi): (Vec3, Vec3)) -> Self {
+        let finite = lo.iter().chain(hi.iter()).all(|c| c.is_finite());
+        Domain { lo, hi, finite }
+    }
 }
 
 /// Combines two [`drift_check`] results: the first bad particle, the largest displacement.
