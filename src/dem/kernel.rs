@@ -4,8 +4,9 @@
 //! recursively into disjoint slices, so tasks share nothing and need no atomics. A pair whose
 //! two particles lie in the same block adds its force to both at once; a pair that crosses
 //! blocks leaves the second particle's share for the gather. A block's pairs run as one stream
-//! in list order (rows are short: a few pairs each). The pairs in range are copied
-//! into a [`Batch`] of up to [`BATCH`] contacts laid out as a structure of arrays; the contact
+//! in list order (rows are short: a few pairs each), range-tested a chunk at a time into bit
+//! masks. The pairs in range are pushed into a [`Batch`] of up to [`BATCH`] contacts, whose
+//! inputs are transposed from the particles' records into a structure of arrays; the contact
 //! law runs over the batch without branches, which the compiler turns into SIMD. Contacts
 //! that slide, or whose cube root needs the slow routine, are evaluated again one at a time by
 //! the scalar law. Every operation is the scalar law's, in the same order: batching changes
