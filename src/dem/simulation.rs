@@ -311,8 +311,10 @@ impl Simulation {
 
     /// The particles, to edit between steps (initial conditions, tags, a test's set-up).
     pub fn particles_mut(&mut self) -> &mut Particles {
-        // The next step's head start (see `Predicted`) came from the particles as they were.
+        // The next step's head start (see `Predicted`) came from the particles as they were,
+        // and the wall flags from their radii.
         self.scratch.predicted = None;
+        self.scratch.wall_reach.invalidate();
         &mut self.particles
     }
 

@@ -64,6 +64,11 @@ impl WallReach {
             .collect_into_vec(&mut self.near);
     }
 
+    /// Forgets the flags (after an edit of the particles: a radius may have changed).
+    pub fn invalidate(&mut self) {
+        self.near.clear();
+    }
+
     /// Whether particle `i` may touch a wall (false: it certainly touches none).
     #[inline(always)]
     pub fn may_touch(&self, i: usize) -> bool {
@@ -112,5 +117,14 @@ mod tests {
         );
         w.refresh(&spheres, &ceiling, 2.0, skin, 2);
         assert!((0..4).all(|i| w.may_touch(i)), "a larger gap recomputes");
+        w.refresh(&spheres, &floor, gap, skin, 3);
+        w.refresh(&moved, &floor, gap, skin, 3);
+        assert!(!w.may_touch(2), "kept: nothing it depends on changed");
+        w.invalidate();
+        w.refresh(&moved, &floor, gap, skin, 3);
+        assert!(
+            w.may_touch(2) && !w.may_touch(0),
+            "recomputed after invalidate"
+        );
     }
 }
