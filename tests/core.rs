@@ -199,6 +199,37 @@ fn overlapping_start_and_escape_are_reported_with_cause() {
 }
 
 #[test]
+fn the_overlap_error_names_the_worst_pair() {
+    // Three overlapping pairs far apart, 10 %, 40 % and 30 % of the radius; ids are 0..6 in
+    // order. The kernel tracks the worst pair only in batches with an overlap near the limit
+    // (20 %): the one reported must still be the worst of all, and a 10 % overlap alone
+    // must pass.
+    let set = table1().material_set().unwrap();
+    let dt = time_step_from_fraction(&set, &[(0, 0.004)], 0.2).unwrap();
+    let system = |overlaps: &[f64]| {
+        let mut cfg = SimConfig::new(dt, 1e-3, Vec3::repeat(-1.0), Vec3::repeat(1.0));
+        cfg.max_overlap_fraction = 0.2;
+        cfg.gravity = Vec3::zeros();
+        let mut sim = Simulation::new(cfg, set.clone()).unwrap();
+        for (k, &f) in overlaps.iter().enumerate() {
+            let x = 0.1 * k as f64;
+            sim.add_particle(Vec3::new(x, 0.0, 0.0), 0.004, 0, 0)
+                .unwrap();
+            sim.add_particle(Vec3::new(x, 0.008 - f * 0.004, 0.0), 0.004, 0, 0)
+                .unwrap();
+        }
+        sim
+    };
+    let e = system(&[0.1, 0.4, 0.3]).step().unwrap_err().to_string();
+    assert!(e.contains("overlap by 40.0 %"), "{e}");
+    let ids = |s: &Simulation| s.particles().id.clone();
+    let sim = system(&[0.1, 0.4, 0.3]);
+    let (a, b) = (ids(&sim)[2], ids(&sim)[3]);
+    assert!(e.contains(&format!("particles {a} and {b} ")), "{e}");
+    system(&[0.1]).step().expect("10 % is below the limit");
+}
+
+#[test]
 fn plate_records_force_per_triangle_summing_to_total() {
     let mut sim = small_system();
     sim.run(1500).unwrap();

@@ -156,6 +156,10 @@ pub(crate) struct PairKernel<'a> {
     /// Increment of the tangential springs (0 when only evaluating forces).
     pub dt: f64,
     pub gravity: Vec3,
+    /// Overlaps beyond this fraction of the smaller radius are tracked pair by pair for the
+    /// worst one (a little below the caller's limit, so that every overlap the caller's
+    /// ratio test would reject is tracked).
+    pub watch: f64,
 }
 
 /// One pair as the law reads it.
@@ -358,6 +362,12 @@ pub(crate) struct Batch {
     out: BatchOut,
 }
 
+thread_local! {
+    /// One batch per thread, reused by every block it runs: zeroing a new one (~28 KB) for
+    /// each block of rows cost about 1 % of a step.
+    static TASK_BATCH: std::cell::RefCell<Box<Batch>> = std::cell::RefCell::new(Box::new(Batch::new()));
+}
+
 const Z: Col = [0.0; BATCH];
 const Z3: Col3 = [Z; 3];
 
@@ -420,6 +430,7 @@ impl Batch {
 
     /// Adds a contact whose law is `laws[law]`; its inputs are copied by [`Batch::fill`].
     #[inline(always)]
+    #[cfg(test)]
     fn push(&mut self, pair: usize, row: usize, second: usize, law: usize) {
         let k = self.n & (BATCH - 1);
         self.pair[k] = pair as u32;
@@ -427,6 +438,35 @@ impl Batch {
         self.second[k] = second as u32;
         self.law[k] = law as u32;
         self.n += 1;
+    }
+
+    /// Adds the contact of pair `pair` (local to the task's slices); [`Batch::locate`] finds
+    /// its particles and law.
+    #[inline(always)]
+    fn push_pair(&mut self, pair: usize) {
+        self.pair[self.n & (BATCH - 1)] = pair as u32;
+        self.n += 1;
+    }
+
+    /// Particles (local to rows `i0..`) and law of the contacts added by [`Batch::push_pair`],
+    /// whose pairs are local to the pairs from `base` on. A loop of its own: in the range
+    /// test's loop these loads had no registers left.
+    fn locate(&mut self, kernel: &PairKernel<'_>, base: usize, i0: usize) {
+        let n = self.n.min(BATCH);
+        // One bounds check for the batch instead of four per contact.
+        let last = self.pair[..n].iter().fold(0, |a, &b| a.max(b)) as usize;
+        let end = (base + last + 1)
+            .min(kernel.pair_i.len())
+            .min(kernel.pair_j.len());
+        let (pair_i, pair_j) = (&kernel.pair_i[..end], &kernel.pair_j[..end]);
+        let material = kernel.material;
+        for k in 0..n {
+            let p = base + self.pair[k] as usize;
+            let (i, j) = (pair_i[p] as usize, pair_j[p] as usize);
+            self.row[k] = (i - i0) as u32;
+            self.second[k] = (j - i0) as u32;
+            self.law[k] = (material[i] as usize * kernel.n_mat + material[j] as usize) as u32;
+        }
     }
 
     /// Copies the inputs of the pushed contacts from the records of rows `i0 + row` and
@@ -661,7 +701,10 @@ impl PairKernel<'_> {
             torque,
             worst: Worst::NONE,
         };
-        self.block(i0, i1, &mut out, &mut Batch::new());
+        TASK_BATCH.with_borrow_mut(|batch| {
+            batch.clear();
+            self.block(i0, i1, &mut out, batch)
+        });
         (out.worst.overlap / out.worst.radius, out.worst.pair)
     }
 
@@ -707,22 +750,21 @@ impl PairKernel<'_> {
             for l in bits(all & !in_range) {
                 out.history[c0 + l - out.base] = Vec3::zeros();
             }
-            for l in bits(in_range) {
-                let k = c0 + l;
-                let (i, j) = (self.pair_i[k] as usize, self.pair_j[k] as usize);
-                let kl = k - out.base;
+            // Near or beyond touching (rare): decide exactly as the scalar law would whether
+            // the pair exerts a force at all.
+            let mut push = in_range;
+            for l in bits(in_range & touching) {
+                let (i, j) = (pi[l] as usize, pj[l] as usize);
                 let law = self.material[i] as usize * self.n_mat + self.material[j] as usize;
-                if touching >> l & 1 != 0 {
-                    // Near or beyond touching (rare): decide exactly as the scalar law would
-                    // whether the pair exerts a force at all.
-                    let (si, sj) = (&sphere[i], &sphere[j]);
-                    let delta = si.r + sj.r - (si.x - sj.x).norm_squared().sqrt();
-                    if !contact::in_force(&self.laws[law], delta, si.r * sj.r / (si.r + sj.r)) {
-                        out.history[kl] = Vec3::zeros();
-                        continue;
-                    }
+                let (si, sj) = (&sphere[i], &sphere[j]);
+                let delta = si.r + sj.r - (si.x - sj.x).norm_squared().sqrt();
+                if !contact::in_force(&self.laws[law], delta, si.r * sj.r / (si.r + sj.r)) {
+                    out.history[c0 + l - out.base] = Vec3::zeros();
+                    push &= !(1 << l);
                 }
-                batch.push(kl, i - i0, j - i0, law);
+            }
+            for l in bits(push) {
+                batch.push_pair(c0 + l - out.base);
                 if batch.n == BATCH {
                     self.flush(batch, out);
                 }
@@ -737,8 +779,12 @@ impl PairKernel<'_> {
         if n == 0 {
             return;
         }
+        b.locate(self, out.base, out.row_base);
         b.fill(out.row_base, self.sphere, self.motion, out.history);
         b.evaluate(self.laws, self.dt);
+        // Torques cut to the forces' length: one bounds check serves both.
+        let rows = out.force.len();
+        let (out_force, out_torque) = (&mut *out.force, &mut out.torque[..rows]);
         for k in 0..n {
             let kl = b.pair[k] as usize;
             let row = b.row[k] as usize;
@@ -748,28 +794,39 @@ impl PairKernel<'_> {
             } else {
                 let force = get3(&b.out.force, k);
                 let torque_j = get3(&b.out.torque_j, k);
-                out.force[row] += force;
-                out.torque[row] += get3(&b.out.torque_i, k);
+                out_force[row] += force;
+                out_torque[row] += get3(&b.out.torque_i, k);
                 out.history[kl] = get3(&b.out.history, k);
                 let j = b.second[k] as usize;
-                if j < out.force.len() {
+                if j < rows {
                     // Same block: the second particle's share is added here.
-                    out.force[j] -= force;
-                    out.torque[j] += torque_j;
+                    out_force[j] -= force;
+                    out_torque[j] += torque_j;
                 } else {
                     out.shares[self.cross_slot[out.base + kl] as usize - out.slot_base] =
                         PairToJ { force, torque_j };
                 }
             }
-            // Overlap over the smaller radius, compared without dividing.
-            let (overlap, radius) = (b.mid.overlap[k], b.input.ri[k].min(b.input.rj[k]));
-            let w = &mut out.worst;
-            if overlap * w.radius > w.overlap * radius {
-                *w = Worst {
-                    overlap,
-                    radius,
-                    pair: out.base + kl,
-                };
+        }
+        // The worst overlap, pair by pair, only in a batch with one beyond the watch: a
+        // tie or a worse overlap than the caller's limit is always found, the rest of the
+        // time the ratio is of no interest.
+        let radius = |k: usize| b.input.ri[k].min(b.input.rj[k]);
+        let watched = (0..n.min(BATCH)).fold(false, |a, k| {
+            a | (b.mid.overlap[k] > self.watch * radius(k))
+        });
+        if watched {
+            for k in 0..n.min(BATCH) {
+                // Overlap over the smaller radius, compared without dividing.
+                let (overlap, radius) = (b.mid.overlap[k], radius(k));
+                let w = &mut out.worst;
+                if overlap * w.radius > w.overlap * radius {
+                    *w = Worst {
+                        overlap,
+                        radius,
+                        pair: out.base + b.pair[k] as usize,
+                    };
+                }
             }
         }
         b.clear();

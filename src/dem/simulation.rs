@@ -598,6 +598,7 @@ impl Simulation {
             gap,
             dt: dt_history,
             gravity: self.config.gravity,
+            watch: self.config.max_overlap_fraction * (1.0 - 1e-9),
         };
         let n = p.len();
         let worst = ctx.rows(
@@ -640,7 +641,9 @@ impl Simulation {
         let (sphere, walls) = (&scratch.sphere, &self.walls);
         scratch
             .wall_reach
-            .refresh(sphere, walls, gap, skin, nl.builds);
+            .refresh(sphere, walls, gap, skin, nl.builds, |i| {
+                !nl.triangles(i).is_empty() || !nl.cross_shares(i).is_empty()
+            });
         let shares = &scratch.shares;
         let bounds = Boundaries {
             materials,
@@ -693,42 +696,50 @@ impl Simulation {
                 let (qx, qv, qw) = (&mut q.x[..n], &mut q.v[..n], &mut q.w[..n]);
                 let (qf, qt) = (&mut q.f[..n], &mut q.t[..n]);
                 let old = &old_count[i0..i0 + n];
-                let reference = reference.map(|r| &r[i0..i0 + n]);
+                // Forces first, then (integrating) the kicks and drift in a loop of their
+                // own: straight-line code, with no call inside to spill its registers.
+                new.copy_from_slice(old);
                 for k in 0..n {
                     let i = i0 + k;
+                    // Most particles need nothing here: no wall near, no mesh, no share.
+                    if old[k] == 0 && !bounds.reach.busy(i) {
+                        continue;
+                    }
                     if old_count.get(i + AHEAD).is_some_and(|&c| c > 0) {
                         let at =
                             slots_at + (i + AHEAD) * std::mem::size_of::<[WallSlot; WALL_SLOTS]>();
                         crate::dem::prefetch(at as *const u8);
                     }
-                    new[k] = old[k];
-                    let (s, m) = (&mut sphere[k], &mut motion[k]);
-                    let (mut force, mut torque) =
-                        add_second_shares(qf[k], qt[k], nl.cross_shares(i), shares);
-                    let worst = if bounds.nothing_near(i, s, new[k]) {
-                        0.0
-                    } else {
+                    let s = &sphere[k];
+                    let (mut force, mut torque) = (qf[k], qt[k]);
+                    let pairs = nl.cross_shares(i);
+                    if !pairs.is_empty() {
+                        (force, torque) = add_second_shares(force, torque, pairs, shares);
+                    }
+                    if !bounds.nothing_near(i, s, new[k]) {
                         let (slots, count) = (&mut slots[k], &mut new[k]);
-                        bounds.contacts(i, s, m, p, slots, count, &mut force, &mut torque)
-                    };
-                    if worst > report.worst {
-                        (report.worst, report.worst_at) = (worst, i);
+                        let m = &motion[k];
+                        let worst =
+                            bounds.contacts(i, s, m, p, slots, count, &mut force, &mut torque);
+                        if worst > report.worst {
+                            (report.worst, report.worst_at) = (worst, i);
+                        }
                     }
                     qf[k] = force;
                     qt[k] = torque;
-                    if integrate {
-                        let (x, mass, r) = (s.x, m.m, s.r);
-                        let v = m.v + force * (h / mass);
-                        let w = m.w + torque * (h / (0.4 * mass * r * r));
-                        (qx[k], qv[k], qw[k]) = (x, v, w);
-                        (*s, *m) = drifted(x, v, w, &force, &torque, mass, r, h, dt);
-                        let reference = reference.map(|r| &r[k]);
-                        let (bad, moved2) = drift_check(i, &s.x, &limits, reference);
-                        report.bad = report.bad.min(bad);
-                        report.moved2 = report.moved2.max(moved2);
-                    }
                 }
                 if integrate {
+                    let q = StateChunk {
+                        x: qx,
+                        v: qv,
+                        w: qw,
+                        f: qf,
+                        t: qt,
+                    };
+                    let (bad, moved2) =
+                        kick_and_drift(i0, q, sphere, motion, reference, &limits, h, dt);
+                    report.bad = report.bad.min(bad);
+                    report.moved2 = report.moved2.max(moved2);
                     fill_inverse_spins(motion);
                 }
                 report
@@ -901,6 +912,46 @@ fn drifted(
     let w = w + torque * (h / (0.4 * mass * radius * radius));
     let x = x + v * dt;
     packed_without_spin(x, radius, v, mass, w)
+}
+
+/// The gather's second loop over particles `i0..`: closing half kick of the step into the
+/// state `q` (from its forces), then the next step's opening kick and drift into the
+/// records, and the drift check of each (see [`drift_check`]), merged.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn kick_and_drift(
+    i0: usize,
+    q: StateChunk<'_>,
+    sphere: &mut [Sphere],
+    motion: &mut [Motion],
+    reference: Option<&[Vec3]>,
+    limits: &Domain,
+    h: f64,
+    dt: f64,
+) -> (usize, f64) {
+    let n = sphere.len();
+    let (motion, qx, qv, qw) = (
+        &mut motion[..n],
+        &mut q.x[..n],
+        &mut q.v[..n],
+        &mut q.w[..n],
+    );
+    let (qf, qt) = (&q.f[..n], &q.t[..n]);
+    let reference = reference.map(|r| &r[i0..i0 + n]);
+    let (mut bad, mut moved2) = (usize::MAX, 0.0f64);
+    for k in 0..n {
+        let (s, m) = (&mut sphere[k], &mut motion[k]);
+        let (force, torque) = (&qf[k], &qt[k]);
+        let (x, mass, r) = (s.x, m.m, s.r);
+        let v = m.v + force * (h / mass);
+        let w = m.w + torque * (h / (0.4 * mass * r * r));
+        (qx[k], qv[k], qw[k]) = (x, v, w);
+        (*s, *m) = drifted(x, v, w, force, torque, mass, r, h, dt);
+        let (b, d2) = drift_check(i0 + k, &s.x, limits, reference.map(|r| &r[k]));
+        bad = bad.min(b);
+        moved2 = moved2.max(d2);
+    }
+    (bad, moved2)
 }
 
 /// Whether particle `i`, drifted to `x`, is finite and inside the domain (`usize::MAX` if so,
