@@ -136,6 +136,8 @@ struct Scratch {
     slot_count_next: Vec<u8>,
     /// Which particles the gather tests against the plane walls.
     wall_reach: WallReach,
+    /// The largest radius (`None`: not known since the particles last changed).
+    largest_radius: Option<f64>,
 }
 
 impl Scratch {
@@ -237,6 +239,7 @@ impl Simulation {
             .push(&self.materials, position, radius, material, tag)?;
         self.slot_count.push(0);
         self.slots.push([EMPTY; WALL_SLOTS]);
+        self.scratch.largest_radius = None;
         self.neighbors.invalidate();
         self.forces_valid = false;
         Ok(i)
@@ -251,6 +254,7 @@ impl Simulation {
             });
         }
         self.particles.retain(keep);
+        self.scratch.largest_radius = None;
         self.forget_contacts();
         Ok(())
     }
@@ -315,6 +319,7 @@ impl Simulation {
         // and the wall flags from their radii.
         self.scratch.predicted = None;
         self.scratch.wall_reach.invalidate();
+        self.scratch.largest_radius = None;
         &mut self.particles
     }
 
@@ -350,7 +355,11 @@ impl Simulation {
 
     /// Largest JKR cut-off gap of any pair present, m (0 without cohesion).
     fn largest_cutoff_gap(&self) -> f64 {
-        let (_, r_max) = self.particles.radius_range();
+        self.cutoff_gap_for(self.particles.radius_range().1)
+    }
+
+    /// [`Simulation::largest_cutoff_gap`] for the largest radius `r_max`.
+    fn cutoff_gap_for(&self, r_max: f64) -> f64 {
         let n = self.materials.len();
         let mut gap: f64 = 0.0;
         for a in 0..n {
@@ -448,7 +457,14 @@ impl Simulation {
         for m in &mut self.meshes {
             m.advance(dt);
         }
-        let gap = self.largest_cutoff_gap();
+        // The largest radius is remembered until the particles change: scanning every
+        // radius each step was a third of the step's serial part.
+        let p = &self.particles;
+        let r_max = *self
+            .scratch
+            .largest_radius
+            .get_or_insert_with(|| p.radius_range().1);
+        let gap = self.cutoff_gap_for(r_max);
         let margin = self.config.skin - 2.0 * gap;
         if self
             .neighbors
