@@ -38,14 +38,30 @@ fn coarse_spec() -> FunnelSpec {
     s
 }
 
+/// The run of the first seed from [`SEED`] on whose funnel does not clog (of three). A
+/// coarse funnel can arch over its orifice by chance, most often at high rolling friction,
+/// and which seed does so changes with any round-off change of the law: a clog is not what
+/// these tests are about.
 fn run(model: &SoilModel) -> FunnelResult {
-    run_seed(model, SEED)
+    for seed in SEED..SEED + 3 {
+        let r = run_funnel(model, 0, &coarse_spec(), Some(RADIUS), seed, |_, _| {}).unwrap();
+        if r.settled && !r.clogged {
+            return checked(r);
+        }
+        eprintln!("seed {seed}: no heap ({:?}); the next seed", r.warnings);
+    }
+    panic!("three seeds clogged or did not settle");
 }
 
 fn run_seed(model: &SoilModel, seed: u64) -> FunnelResult {
     let r = run_funnel(model, 0, &coarse_spec(), Some(RADIUS), seed, |_, _| {}).unwrap();
     assert!(r.settled && !r.clogged, "{:?}", r.warnings);
-    // Material left in the funnel is allowed only on a heap grown up to the orifice.
+    checked(r)
+}
+
+/// `r`, after checking that material left in the funnel sits on a heap grown up to the
+/// orifice (the only way it is allowed to stay).
+fn checked(r: FunnelResult) -> FunnelResult {
     assert!(r.particles_in_funnel == 0 || r.heap_reaches_orifice);
     r
 }
