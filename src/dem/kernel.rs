@@ -453,7 +453,7 @@ impl Batch {
     /// test's loop these loads had no registers left.
     fn locate(&mut self, kernel: &PairKernel<'_>, base: usize, i0: usize) {
         let n = self.n.min(BATCH);
-        // One bounds check for the batch instead of four per contact.
+        // The pair slices cut to the batch's last pair: fewer bounds checks per contact.
         let last = self.pair[..n].iter().fold(0, |a, &b| a.max(b)) as usize;
         let end = (base + last + 1)
             .min(kernel.pair_i.len())
@@ -665,7 +665,7 @@ fn evaluate<const MODE: u8, const UNIFORM: bool>(
 impl PairKernel<'_> {
     /// Rows `i0..i1` (whole blocks); the slices hold exactly those rows' pairs, share
     /// slots and particles. Returns the worst overlap ratio and its pair (first pair on
-    /// ties, 0 when none overlaps).
+    /// ties; 0 when no overlap came near the limit, see [`PairKernel::watch`]).
     pub fn rows(
         &self,
         i0: usize,
