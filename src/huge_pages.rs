@@ -36,14 +36,74 @@ fn advise(p: *mut u8, len: usize) {
     let _ = (p, len);
 }
 
+/// Large blocks freed and kept for the next request of their size. A DEM run frees and
+/// allocates the same large buffers again at every neighbour-list build; a block handed back
+/// to the system has its pages faulted in and zeroed by the kernel when it is next used (8 %
+/// of a plate-drag run on the 80k bench bed, results/BENCH.md).
+struct Kept {
+    /// Address, size and alignment of each kept block.
+    blocks: [(usize, usize, usize); KEPT_BLOCKS],
+    n: usize,
+    bytes: usize,
+}
+
+/// At most this many blocks, and this many bytes, are kept.
+const KEPT_BLOCKS: usize = 32;
+const KEPT_BYTES: usize = 1 << 30;
+
+static KEPT: std::sync::Mutex<Kept> = std::sync::Mutex::new(Kept {
+    blocks: [(0, 0, 0); KEPT_BLOCKS],
+    n: 0,
+    bytes: 0,
+});
+
+/// The kept blocks (a panic elsewhere while they were locked leaves them consistent: every
+/// change is a few stores after the checks).
+fn kept() -> std::sync::MutexGuard<'static, Kept> {
+    KEPT.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Kept {
+    /// A kept block of exactly `placed`'s size and at least its alignment.
+    fn take(&mut self, placed: Layout) -> Option<*mut u8> {
+        let k = self.blocks[..self.n].iter().position(|&(p, size, align)| {
+            size == placed.size() && align >= placed.align() && p % placed.align() == 0
+        })?;
+        let (p, size, _) = self.blocks[k];
+        self.n -= 1;
+        self.blocks[k] = self.blocks[self.n];
+        self.bytes -= size;
+        Some(p as *mut u8)
+    }
+
+    /// Keeps the block `p` of `placed`; false when full.
+    fn keep(&mut self, p: *mut u8, placed: Layout) -> bool {
+        if self.n == KEPT_BLOCKS || self.bytes + placed.size() > KEPT_BYTES {
+            return false;
+        }
+        self.blocks[self.n] = (p as usize, placed.size(), placed.align());
+        self.n += 1;
+        self.bytes += placed.size();
+        true
+    }
+}
+
 // SAFETY: every block comes from `System` with the layout `placed` gives, and goes back to
-// it with the same layout.
+// it with the same layout (a kept block is handed out again only for a request that
+// `placed` maps to the same size and an alignment it satisfies).
 unsafe impl GlobalAlloc for HugePages {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         let placed = placed(layout);
+        if placed == layout {
+            // SAFETY: as `System`'s.
+            return unsafe { System.alloc(layout) };
+        }
+        if let Some(p) = kept().take(placed) {
+            return p;
+        }
         // SAFETY: `placed` is at least as large and as aligned as `layout` (non-zero).
         let p = unsafe { System.alloc(placed) };
-        if placed != layout && !p.is_null() {
+        if !p.is_null() {
             advise(p, placed.size());
         }
         p
@@ -66,8 +126,12 @@ unsafe impl GlobalAlloc for HugePages {
     }
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        let placed = placed(layout);
+        if placed != layout && kept().keep(ptr, placed) {
+            return;
+        }
         // SAFETY: `ptr` came from `alloc` with `layout`, so from `System` with `placed`.
-        unsafe { System.dealloc(ptr, placed(layout)) }
+        unsafe { System.dealloc(ptr, placed) }
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
@@ -79,6 +143,10 @@ unsafe impl GlobalAlloc for HugePages {
         // block is copied and freed as `GlobalAlloc::realloc` specifies.
         unsafe {
             let new_layout = Layout::from_size_align_unchecked(new_size, layout.align());
+            if layout.size() >= LARGE && placed(new_layout) == placed(layout) {
+                // The block has room already (a vector growing within its last huge page).
+                return ptr;
+            }
             let new = self.alloc(new_layout);
             if !new.is_null() {
                 std::ptr::copy_nonoverlapping(ptr, new, layout.size().min(new_size));
@@ -114,6 +182,31 @@ mod tests {
             let z = a.alloc_zeroed(big);
             assert_eq!(z as usize % HUGE, 0);
             assert!((0..big.size()).step_by(4096).all(|k| *z.add(k) == 0));
+            a.dealloc(z, big);
+        }
+    }
+
+    #[test]
+    fn a_freed_large_block_serves_the_next_request_of_its_size() {
+        let a = HugePages;
+        // SAFETY: as above.
+        unsafe {
+            // A size no other test thread asks for, so the kept block is this test's.
+            let big = Layout::from_size_align((13 << 20) + 4321, 8).unwrap();
+            let p = a.alloc(big);
+            p.write_bytes(5, big.size());
+            a.dealloc(p, big);
+            let q = a.alloc(big);
+            assert_eq!(q, p);
+            // Growing within the block's last huge page keeps it in place, contents kept.
+            let r = a.realloc(q, big, 14 << 20);
+            assert_eq!(r, q);
+            assert!((0..big.size()).step_by(4099).all(|k| *r.add(k) == 5));
+            // Zeroed means zeroed, kept block or not.
+            a.dealloc(r, Layout::from_size_align(14 << 20, 8).unwrap());
+            let z = a.alloc_zeroed(big);
+            assert_eq!(z, p);
+            assert!((0..big.size()).step_by(4099).all(|k| *z.add(k) == 0));
             a.dealloc(z, big);
         }
     }

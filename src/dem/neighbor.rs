@@ -230,24 +230,29 @@ impl NeighborList {
         let cell_of: Vec<usize> = spheres.iter().map(|s| grid.cell_index(&s.x)).collect();
         let (cell_start, cell_items) = counting_sort(&cell_of, grid.cell_count());
 
+        // The spheres in cell order, one array per coordinate: a strip of cells is then a
+        // contiguous run that the scan reads four candidates at a time.
+        let cells = CellOrder::new(spheres, &cell_items);
+
         // Pairs within touching distance plus skin, j > i, each row sorted by j. Rows are
         // found in blocks (one buffer per block, not per row) and concatenated in order.
         const BLOCK: usize = 512;
-        const KEPT: usize = 64;
         let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(BLOCK))
             .into_par_iter()
             .map(|b| {
                 let (i0, i1) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
                 let mut js: Vec<u32> = Vec::with_capacity(8 * (i1 - i0));
                 let mut ends: Vec<u32> = Vec::with_capacity(i1 - i0);
-                // Candidates kept without branches (both tests are coin tosses for the
-                // predictor): each is written at the end of `kept`, which advances only for
-                // a pair; a full buffer moves to `js`.
-                let mut kept = [0u32; KEPT];
-                for i in i0..i1 {
-                    let Sphere { x: pi, r: ri } = spheres[i];
+                let mut kept = Kept::new();
+                for (i, s) in (i0..i1).zip(&spheres[i0..i1]) {
+                    let probe = Probe {
+                        i: i as u32,
+                        x: s.x,
+                        r: s.r,
+                        skin,
+                    };
+                    let pi = s.x;
                     let row0 = js.len();
-                    let mut n_kept = 0;
                     let (cx, cy, cz) = grid.cell_coords(&pi);
                     for z in cz.saturating_sub(1)..=(cz + 1).min(grid.dims[2] - 1) {
                         for y in cy.saturating_sub(1)..=(cy + 1).min(grid.dims[1] - 1) {
@@ -255,24 +260,11 @@ impl NeighborList {
                             let x1 = (cx + 1).min(grid.dims[0] - 1);
                             // Cells x0..=x1 of one grid row are adjacent in the sorted items.
                             let (c0, c1) = (grid.flat(x0, y, z), grid.flat(x1, y, z));
-                            for &j in
-                                &cell_items[cell_start[c0] as usize..cell_start[c1 + 1] as usize]
-                            {
-                                let sj = &spheres[j as usize];
-                                let cut = ri + sj.r + skin;
-                                let pair =
-                                    (j as usize > i) & ((sj.x - pi).norm_squared() < cut * cut);
-                                // n_kept < KEPT always (the buffer moves on when full).
-                                kept[n_kept & (KEPT - 1)] = j;
-                                n_kept += pair as usize;
-                                if n_kept == KEPT {
-                                    js.extend_from_slice(&kept);
-                                    n_kept = 0;
-                                }
-                            }
+                            let strip = cell_start[c0] as usize..cell_start[c1 + 1] as usize;
+                            cells.scan(strip, &probe, &mut kept, &mut js);
                         }
                     }
-                    js.extend_from_slice(&kept[..n_kept]);
+                    kept.drain_into(&mut js);
                     js[row0..].sort_unstable();
                     ends.push(js.len() as u32);
                 }
@@ -310,18 +302,32 @@ impl NeighborList {
         let mut history = std::mem::take(&mut self.spare_history);
         history.clear();
         history.resize(pair_j.len(), Vec3::zeros());
+        // A merge of each new row with its old one (both ascending in j), in chunks of pairs.
+        const CARRY: usize = 4096;
         history
-            .par_iter_mut()
+            .par_chunks_mut(CARRY)
             .enumerate()
-            .with_min_len(1024)
-            .for_each(|(p, h)| {
-                let i = pair_i[p] as usize;
-                if i >= old_rows {
-                    return;
-                }
-                let r = self.row_start[i] as usize..self.row_start[i + 1] as usize;
-                if let Ok(k) = self.pair_j[r.clone()].binary_search(&pair_j[p]) {
-                    *h = self.history[r.start + k];
+            .for_each(|(c, h)| {
+                let p0 = c * CARRY;
+                let (pi, pj) = (&pair_i[p0..p0 + h.len()], &pair_j[p0..p0 + h.len()]);
+                // The old row of the current new row: next candidate `k`, row end `end`.
+                let (mut row, mut k, mut end) = (u32::MAX, 0, 0);
+                for ((h, &i), &j) in h.iter_mut().zip(pi).zip(pj) {
+                    if i != row {
+                        row = i;
+                        (k, end) = if (i as usize) < old_rows {
+                            let i = i as usize;
+                            (self.row_start[i] as usize, self.row_start[i + 1] as usize)
+                        } else {
+                            (0, 0)
+                        };
+                    }
+                    while k < end && self.pair_j[k] < j {
+                        k += 1;
+                    }
+                    if k < end && self.pair_j[k] == j {
+                        *h = self.history[k];
+                    }
                 }
             });
 
@@ -417,6 +423,199 @@ fn cell_bounds(sorted_keys: &[usize], key_count: usize) -> Vec<usize> {
         start[c + 1] += start[c];
     }
     start
+}
+
+/// Candidates found by a scan, kept without branches: each is written at the end, which
+/// advances only for a pair (whether a candidate is one is a coin toss for the predictor).
+struct Kept {
+    j: [u32; Kept::CAP + 4],
+    n: usize,
+}
+
+impl Kept {
+    /// Candidates held before they move to the row (four more fit: a scan writes four
+    /// lanes at a time).
+    const CAP: usize = 64;
+
+    fn new() -> Self {
+        Kept {
+            j: [0; Kept::CAP + 4],
+            n: 0,
+        }
+    }
+
+    fn drain_into(&mut self, js: &mut Vec<u32>) {
+        js.extend_from_slice(&self.j[..self.n]);
+        self.n = 0;
+    }
+}
+
+/// The particle whose row a scan finds: index, position, radius, and the list's skin.
+struct Probe {
+    i: u32,
+    x: Vec3,
+    r: f64,
+    skin: f64,
+}
+
+/// The spheres in cell order as columns (x, y, z, r) and their indices, each padded by
+/// four entries so that a scan may read four candidates past a strip's end.
+struct CellOrder {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    r: Vec<f64>,
+    index: Vec<u32>,
+}
+
+impl CellOrder {
+    fn new(spheres: &[Sphere], cell_items: &[u32]) -> Self {
+        let n = cell_items.len() + 4;
+        let column = |f: &dyn Fn(&Sphere) -> f64| -> Vec<f64> {
+            let mut c = Vec::with_capacity(n);
+            c.extend(cell_items.iter().map(|&j| f(&spheres[j as usize])));
+            c.extend([0.0; 4]);
+            c
+        };
+        let mut index = Vec::with_capacity(n);
+        index.extend_from_slice(cell_items);
+        index.extend([0; 4]);
+        CellOrder {
+            x: column(&|s| s.x.x),
+            y: column(&|s| s.x.y),
+            z: column(&|s| s.x.z),
+            r: column(&|s| s.r),
+            index,
+        }
+    }
+
+    /// Appends to `kept` the candidates of `strip` (positions in cell order) that pair with
+    /// the probe: index above its own, closer than the two radii plus the skin. A full
+    /// `kept` moves to `js`.
+    #[inline(always)]
+    fn scan(
+        &self,
+        strip: std::ops::Range<usize>,
+        probe: &Probe,
+        kept: &mut Kept,
+        js: &mut Vec<u32>,
+    ) {
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+        {
+            // Every read below is within the columns: a strip ends at most at the item
+            // count, and the columns hold four more entries.
+            if strip.end + 4 <= self.index.len().min(self.x.len()).min(self.y.len())
+                && strip.end + 4 <= self.z.len().min(self.r.len())
+            {
+                let mut k = strip.start;
+                while k < strip.end {
+                    // SAFETY: `k + 4 <= strip.end + 4` entries are readable (checked above),
+                    // and `kept` has room for four more (it is drained at `CAP`).
+                    let m = unsafe { avx_scan::pairs4(self, k, strip.end - k, probe, kept) };
+                    kept.n += m as usize;
+                    if kept.n >= Kept::CAP {
+                        kept.drain_into(js);
+                    }
+                    k += 4;
+                }
+                return;
+            }
+        }
+        self.scan_scalar(strip, probe, kept, js);
+    }
+
+    /// [`CellOrder::scan`] one candidate at a time (the same test, in the same operations).
+    fn scan_scalar(
+        &self,
+        strip: std::ops::Range<usize>,
+        probe: &Probe,
+        kept: &mut Kept,
+        js: &mut Vec<u32>,
+    ) {
+        for k in strip {
+            let j = self.index[k];
+            let d = Vec3::new(self.x[k], self.y[k], self.z[k]) - probe.x;
+            let cut = probe.r + self.r[k] + probe.skin;
+            kept.j[kept.n] = j;
+            kept.n += ((j > probe.i) & (d.norm_squared() < cut * cut)) as usize;
+            if kept.n == Kept::CAP {
+                kept.drain_into(js);
+            }
+        }
+    }
+}
+
+/// The strip scan four candidates at a time, with 128- and 256-bit vectors.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+mod avx_scan {
+    use super::{CellOrder, Kept, Probe};
+    use std::arch::x86_64::*;
+
+    /// For each 4-bit mask, the lanes it selects, lowest first (the rest: lane 0).
+    const COMPRESS: [[i32; 4]; 16] = {
+        let mut t = [[0; 4]; 16];
+        let mut m = 0;
+        while m < 16 {
+            let (mut l, mut n) = (0, 0);
+            while l < 4 {
+                if m & (1 << l) != 0 {
+                    t[m][n] = l;
+                    n += 1;
+                }
+                l += 1;
+            }
+            m += 1;
+        }
+        t
+    };
+
+    /// Candidates `k..k + 4` (those of them below `k + left`): writes the indices of the
+    /// pairs at the end of `kept` (lowest lane first) and returns how many there are.
+    ///
+    /// # Safety
+    /// Entries `k..k + 4` of every column are readable; `kept.n + 4 <= kept.j.len()`.
+    #[inline(always)]
+    pub(super) unsafe fn pairs4(
+        c: &CellOrder,
+        k: usize,
+        left: usize,
+        probe: &Probe,
+        kept: &mut Kept,
+    ) -> u32 {
+        let (i, p) = (probe.i, &probe.x);
+        // SAFETY: see the function's contract; the rest is lane-wise arithmetic.
+        unsafe {
+            let load = |v: &Vec<f64>| _mm256_loadu_pd(v.as_ptr().add(k));
+            let (x, y, z, r) = (load(&c.x), load(&c.y), load(&c.z), load(&c.r));
+            // The scalar scan's operations: (x_j − p), squared and summed x, y, z.
+            let dx = _mm256_sub_pd(x, _mm256_set1_pd(p.x));
+            let dy = _mm256_sub_pd(y, _mm256_set1_pd(p.y));
+            let dz = _mm256_sub_pd(z, _mm256_set1_pd(p.z));
+            let dist2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                _mm256_mul_pd(dz, dz),
+            );
+            let cut = _mm256_add_pd(
+                _mm256_add_pd(_mm256_set1_pd(probe.r), r),
+                _mm256_set1_pd(probe.skin),
+            );
+            let near =
+                _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(dist2, _mm256_mul_pd(cut, cut)))
+                    as u32;
+            let j = _mm_loadu_si128(c.index.as_ptr().add(k).cast());
+            // Indices fit in 31 bits (the list's u32 offsets would overflow first).
+            let above = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpgt_epi32(
+                j,
+                _mm_set1_epi32(i as i32),
+            ))) as u32;
+            let inside = (1u32 << left.min(4)) - 1;
+            let m = near & above & inside;
+            let lanes = _mm_loadu_si128(COMPRESS[m as usize].as_ptr().cast());
+            let packed = _mm_permutevar_ps(_mm_castsi128_ps(j), lanes);
+            _mm_storeu_ps(kept.j.as_mut_ptr().add(kept.n).cast(), packed);
+            m.count_ones()
+        }
+    }
 }
 
 /// Groups item indices by key: returns (start offsets, items), items ascending within a key.
@@ -537,6 +736,48 @@ mod tests {
             }
         }
         pairs
+    }
+
+    #[test]
+    fn the_vector_scan_finds_what_the_scalar_scan_finds() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let spheres: Vec<Sphere> = (0..400)
+            .map(|_| Sphere {
+                x: Vec3::new(rng.random(), rng.random(), rng.random()) * 0.05,
+                r: rng.random_range(0.004..0.006),
+            })
+            .collect();
+        // Cell order: any permutation will do for the scan.
+        let mut order: Vec<u32> = (0..400).collect();
+        order.sort_by_key(|&j| ((spheres[j as usize].x.z * 1e4) as i64, j));
+        let cells = CellOrder::new(&spheres, &order);
+        let (mut found, mut tested) = (0, 0);
+        for i in (0..400).step_by(7) {
+            let s = &spheres[i];
+            let probe = Probe {
+                i: i as u32,
+                x: s.x,
+                r: s.r,
+                skin: 0.002,
+            };
+            // Strips of every length from 0 to 13, at every alignment.
+            for start in (0..380).step_by(11) {
+                for len in 0..14 {
+                    let strip = start..(start + len).min(400);
+                    let (mut a, mut b) = (Kept::new(), Kept::new());
+                    let (mut ja, mut jb) = (Vec::new(), Vec::new());
+                    cells.scan(strip.clone(), &probe, &mut a, &mut ja);
+                    cells.scan_scalar(strip, &probe, &mut b, &mut jb);
+                    a.drain_into(&mut ja);
+                    b.drain_into(&mut jb);
+                    assert_eq!(ja, jb, "probe {i}, strip from {start}, length {len}");
+                    found += ja.len();
+                    tested += len;
+                }
+            }
+        }
+        // Both outcomes occur often: the test can tell a wrong mask from a right one.
+        assert!(found > 1000 && found < tested / 4, "{found} of {tested}");
     }
 
     #[test]
