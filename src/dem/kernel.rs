@@ -4,12 +4,12 @@
 //! recursively into disjoint slices, so tasks share nothing and need no atomics. A pair whose
 //! two particles lie in the same block adds its force to both at once; a pair that crosses
 //! blocks leaves the second particle's share for the gather. A block's pairs run as one stream
-//! in list order (rows are short: a few pairs each), range-tested a chunk at a time into bit
-//! masks. The pairs in range are pushed into a [`Batch`] of up to [`BATCH`] contacts, whose
-//! inputs are transposed from the particles' records into a structure of arrays; the contact
-//! law runs over the batch without branches, which the compiler turns into SIMD. Contacts
-//! that slide, or whose cube root needs the slow routine, are evaluated again one at a time by
-//! the scalar law. Every operation is the scalar law's, in the same order: batching changes
+//! in list order (rows are short: a few pairs each), range-tested four at a time; the pairs in
+//! force are packed, with the geometry the test found, into a [`Batch`] of up to [`BATCH`]
+//! contacts, whose other inputs are transposed from the particles' records into a structure
+//! of arrays; the contact law runs over the batch without branches, which the compiler turns
+//! into SIMD. Contacts that slide, or whose cube root needs the slow routine, are evaluated
+//! again one at a time by the scalar law. Every operation is the scalar law's, in the same order: batching changes
 //! no bit of a contact's force. Each particle's force is summed in a fixed order (gravity,
 //! then its block's pairs in list order, then the block-crossing shares), which depends on the
 //! particle count only, never on the thread count.
@@ -99,41 +99,6 @@ fn bits(mut m: u32) -> impl Iterator<Item = usize> {
     })
 }
 
-/// Two masks of the pairs `(pi[l], pj[l])` (at most [`ROW_CHUNK`]): bit `l` set in the
-/// first when the spheres are closer than their radii plus `gap` (in range), in the second
-/// when they are not clearly overlapping (near or beyond touching: the law may give no force).
-#[inline(always)]
-fn range_mask(sphere: &[Sphere], pi: &[u32], pj: &[u32], gap: f64) -> (u32, u32) {
-    let n = pi.len().min(pj.len()).min(ROW_CHUNK);
-    let (mut mask, mut touching) = (0, 0);
-    let mut l = 0;
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
-    {
-        // One bounds check for the chunk instead of one per record.
-        let last = pi[..n].iter().chain(&pj[..n]).fold(0, |a, &b| a.max(b));
-        if n > 0 && (last as usize) < sphere.len() {
-            while l + 4 <= n {
-                // In bounds: every index is at most `last`.
-                let rows = |p: &[u32]| {
-                    [0, 1, 2, 3].map(|c| sphere.as_ptr().wrapping_add(p[l + c] as usize).cast())
-                };
-                // SAFETY: pointers to whole records (32-byte aligned) within `sphere`.
-                let (m, t) = unsafe { avx::in_range4(rows(pi), rows(pj), gap) };
-                (mask, touching) = (mask | m << l, touching | t << l);
-                l += 4;
-            }
-        }
-    }
-    for l in l..n {
-        let (si, sj) = (&sphere[pi[l] as usize], &sphere[pj[l] as usize]);
-        let (touch, dist2) = (si.r + sj.r, (si.x - sj.x).norm_squared());
-        let reach = touch + gap;
-        mask |= ((dist2 < reach * reach) as u32) << l;
-        touching |= ((dist2 >= touch * touch * (1.0 - 1e-9)) as u32) << l;
-    }
-    (mask, touching)
-}
-
 /// Inputs of the pair kernel, shared by every task.
 pub(crate) struct PairKernel<'a> {
     /// The particles, packed (see [`Sphere`]).
@@ -151,6 +116,9 @@ pub(crate) struct PairKernel<'a> {
     /// (see `NeighborList::ensure_cross`).
     pub cross_slot: &'a [u32],
     pub block_slot_start: &'a [u32],
+    /// The law of every pair when all particles are of one material (then no contact
+    /// looks its law up).
+    pub one_law: Option<u32>,
     /// Largest JKR cut-off gap, m.
     pub gap: f64,
     /// Increment of the tangential springs (0 when only evaluating forces).
@@ -440,40 +408,23 @@ impl Batch {
         self.n += 1;
     }
 
-    /// Adds the contact of pair `pair` (local to the task's slices); [`Batch::locate`] finds
-    /// its particles and law.
-    #[inline(always)]
-    fn push_pair(&mut self, pair: usize) {
-        self.pair[self.n & (BATCH - 1)] = pair as u32;
-        self.n += 1;
-    }
-
-    /// Particles (local to rows `i0..`) and law of the contacts added by [`Batch::push_pair`],
-    /// whose pairs are local to the pairs from `base` on. A loop of its own: in the range
-    /// test's loop these loads had no registers left.
-    fn locate(&mut self, kernel: &PairKernel<'_>, base: usize, i0: usize) {
+    /// The law of each contact: `laws[material[i] * n_mat + material[j]]` for its particles
+    /// (rows `i0 + row` and `i0 + second`).
+    fn locate(&mut self, kernel: &PairKernel<'_>, i0: usize) {
         let n = self.n.min(BATCH);
-        // The pair slices cut to the batch's last pair: fewer bounds checks per contact.
-        let last = self.pair[..n].iter().fold(0, |a, &b| a.max(b)) as usize;
-        let end = (base + last + 1)
-            .min(kernel.pair_i.len())
-            .min(kernel.pair_j.len());
-        let (pair_i, pair_j) = (&kernel.pair_i[..end], &kernel.pair_j[..end]);
         let material = kernel.material;
         for k in 0..n {
-            let p = base + self.pair[k] as usize;
-            let (i, j) = (pair_i[p] as usize, pair_j[p] as usize);
-            self.row[k] = (i - i0) as u32;
-            self.second[k] = (j - i0) as u32;
+            let (i, j) = (i0 + self.row[k] as usize, i0 + self.second[k] as usize);
             self.law[k] = (material[i] as usize * kernel.n_mat + material[j] as usize) as u32;
         }
     }
 
-    /// Copies the inputs of the pushed contacts from the records of rows `i0 + row` and
-    /// `i0 + second` and the springs of the task's pairs `pair`: a transpose from records
-    /// to columns, four contacts at a time where the processor has 256-bit vectors (field
-    /// by field, a contact costs two dozen scalar stores).
-    fn fill(&mut self, i0: usize, sphere: &[Sphere], motion: &[Motion], history: &[Vec3]) {
+    /// Copies the rest of the inputs of the contacts (the range test gave their geometry)
+    /// from the motion records of rows `i0 + row` and `i0 + second` and the springs of the
+    /// task's pairs `pair`: a transpose from records to columns, four contacts at a time
+    /// where the processor has 256-bit vectors (field by field, a contact costs two dozen
+    /// scalar stores).
+    fn fill(&mut self, i0: usize, motion: &[Motion], history: &[Vec3]) {
         let n = self.n.min(BATCH);
         let mut k = 0;
         #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
@@ -483,15 +434,14 @@ impl Batch {
                 .iter()
                 .chain(&self.second[..n])
                 .fold(0, |a, &b| a.max(b));
-            if n > 0 && i0 + (last as usize) < sphere.len().min(motion.len()) {
+            if n > 0 && i0 + (last as usize) < motion.len() {
                 while k + 4 <= n {
                     let at = |r: &[u32; BATCH]| [0, 1, 2, 3].map(|l| i0 + r[k + l] as usize);
                     let (i, j) = (at(&self.row), at(&self.second));
-                    let s = |p: [usize; 4]| p.map(|p| sphere.as_ptr().wrapping_add(p).cast());
                     let m = |p: [usize; 4]| p.map(|p| motion.as_ptr().wrapping_add(p).cast());
-                    // SAFETY: pointers to whole records (32 or 64-byte aligned) within the
-                    // slices (every index is at most `i0 + last`), and `k + 4 <= BATCH`.
-                    unsafe { avx::fill4(&mut self.input, k, s(i), s(j), m(i), m(j)) };
+                    // SAFETY: pointers to whole records (64-byte aligned) within the slice
+                    // (every index is at most `i0 + last`), and `k + 4 <= BATCH`.
+                    unsafe { avx::fill4(&mut self.input, k, m(i), m(j)) };
                     for l in k..k + 4 {
                         set3(&mut self.input.xi, l, &history[self.pair[l] as usize]);
                     }
@@ -502,9 +452,8 @@ impl Batch {
         let b = &mut self.input;
         for k in k..n {
             let (i, j) = (i0 + self.row[k] as usize, i0 + self.second[k] as usize);
-            let (si, hi, sj, hj) = (&sphere[i], &motion[i], &sphere[j], &motion[j]);
-            set3(&mut b.d, k, &(si.x - sj.x));
-            (b.ri[k], b.rj[k], b.mi[k], b.mj[k]) = (si.r, sj.r, hi.m, hj.m);
+            let (hi, hj) = (&motion[i], &motion[j]);
+            (b.mi[k], b.mj[k]) = (hi.m, hj.m);
             set3(&mut b.dv, k, &(hi.v - hj.v));
             set3(&mut b.wi, k, &hi.w);
             set3(&mut b.wj, k, &hj.w);
@@ -513,10 +462,15 @@ impl Batch {
         }
     }
 
-    /// Runs the law over the batch. A batch whose contacts share one law (the usual case:
-    /// neighbours are mostly of one layer) reads it as a constant; otherwise the constants
-    /// are first laid out per contact.
-    fn evaluate(&mut self, laws: &[LawConstants], dt: f64) {
+    /// Runs the law over the batch: `laws[one]` for every contact when given, otherwise
+    /// each contact's own. A batch whose contacts share one law (the usual case: neighbours
+    /// are mostly of one layer) reads it as a constant; otherwise the constants are first
+    /// laid out per contact.
+    fn evaluate(&mut self, laws: &[LawConstants], dt: f64, one: Option<u32>) {
+        if let Some(one) = one {
+            let law = &laws[one as usize];
+            return self.run::<true>(law, law.jkr(), !law.jkr(), dt);
+        }
         let n = self.n;
         let first = self.law[0];
         let law = &laws[first as usize];
@@ -616,7 +570,9 @@ fn evaluate<const MODE: u8, const UNIFORM: bool>(
     n: usize,
     dt: f64,
 ) {
-    let n = n.min(BATCH);
+    // Whole groups of four: the lanes past the batch's end compute on stale inputs (no
+    // trap, never read), where a remainder would take the scalar loop's far slower path.
+    let n = n.next_multiple_of(4).min(BATCH);
     for k in 0..n {
         let q = input.get_with(k, if UNIFORM { *law } else { input.law(k) });
         let (g, arm_i, arm_j) = geometry(&q);
@@ -725,11 +681,8 @@ impl PairKernel<'_> {
         let (p0, p1) = (self.row_start[i0] as usize, self.row_start[i1] as usize);
         for c0 in (p0..p1).step_by(ROW_CHUNK) {
             let c1 = (c0 + ROW_CHUNK).min(p1);
-            // First the range test alone, without branches (whether a pair is in range is
-            // a coin toss for the branch predictor), as a bit mask; then the pairs out of
-            // range forget their springs (stores only: their history is not read), and
-            // the shares of block-crossing pairs are cleared (written again if the pair
-            // has a force).
+            // The shares of block-crossing pairs are cleared first (written again if the
+            // pair has a force).
             let (pi, pj) = (&self.pair_i[c0..c1], &self.pair_j[c0..c1]);
             let len = self.pair_j.len();
             for &a in &self.pair_j[(c0 + PREFETCH_PAIRS).min(len)..(c1 + PREFETCH_PAIRS).min(len)] {
@@ -738,8 +691,7 @@ impl PairKernel<'_> {
                 crate::dem::prefetch(sphere.as_ptr().wrapping_add(a).cast());
                 crate::dem::prefetch(motion.as_ptr().wrapping_add(a).cast());
             }
-            let (in_range, touching) = range_mask(sphere, pi, pj, self.gap);
-            let all = u32::MAX >> (ROW_CHUNK - (c1 - c0));
+            let n = c1 - c0;
             let crossing = pj
                 .iter()
                 .enumerate()
@@ -747,30 +699,85 @@ impl PairKernel<'_> {
             for l in bits(crossing) {
                 out.shares[self.cross_slot[c0 + l] as usize - out.slot_base] = PairToJ::default();
             }
-            for l in bits(all & !in_range) {
-                out.history[c0 + l - out.base] = Vec3::zeros();
-            }
-            // Near or beyond touching (rare): decide exactly as the scalar law would whether
-            // the pair exerts a force at all.
-            let mut push = in_range;
-            for l in bits(in_range & touching) {
-                let (i, j) = (pi[l] as usize, pj[l] as usize);
-                let law = self.material[i] as usize * self.n_mat + self.material[j] as usize;
-                let (si, sj) = (&sphere[i], &sphere[j]);
-                let delta = si.r + sj.r - (si.x - sj.x).norm_squared().sqrt();
-                if !contact::in_force(&self.laws[law], delta, si.r * sj.r / (si.r + sj.r)) {
-                    out.history[c0 + l - out.base] = Vec3::zeros();
-                    push &= !(1 << l);
+            // The range test, pairs in range and in force going straight into the batch with
+            // their geometry; the rest forget their springs (stores only: their history is
+            // not read), after the chunk.
+            let mut pushed = 0u32;
+            let mut l = 0;
+            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+            {
+                // One bounds check for the chunk instead of one per record.
+                let last = pi.iter().chain(pj).fold(0, |a, &b| a.max(b));
+                if n > 0 && (last as usize) < sphere.len() {
+                    while l + 4 <= n {
+                        if batch.n > BATCH - 4 {
+                            self.flush(batch, out);
+                        }
+                        let pair = c0 + l - out.base;
+                        // SAFETY: four pairs from `l` whose indices are at most `last`, and
+                        // room for four contacts in the batch.
+                        let m = unsafe { avx::take4(self, batch, &pi[l..], &pj[l..], pair, i0) };
+                        pushed |= m << l;
+                        l += 4;
+                    }
                 }
             }
-            for l in bits(push) {
-                batch.push_pair(c0 + l - out.base);
+            for l in l..n {
                 if batch.n == BATCH {
                     self.flush(batch, out);
                 }
+                let taken = self.take1(batch, pi[l], pj[l], c0 + l - out.base, i0);
+                pushed |= (taken as u32) << l;
+            }
+            let all = u32::MAX >> (ROW_CHUNK - n);
+            for l in bits(all & !pushed) {
+                out.history[c0 + l - out.base] = Vec3::zeros();
             }
         }
         self.flush(batch, out);
+    }
+
+    /// Whether pair (i, j), in range and near or beyond touching, exerts a force, decided
+    /// exactly as the scalar law would (rare: out of line).
+    #[inline(never)]
+    fn in_force_exact(&self, i: usize, j: usize) -> bool {
+        let law = self.material[i] as usize * self.n_mat + self.material[j] as usize;
+        let (si, sj) = (&self.sphere[i], &self.sphere[j]);
+        let delta = si.r + sj.r - (si.x - sj.x).norm_squared().sqrt();
+        contact::in_force(&self.laws[law], delta, si.r * sj.r / (si.r + sj.r))
+    }
+
+    /// The range test of pair `pair` (local to the task's slices) of particles `i`, `j`:
+    /// in range (closer than their radii plus the cut-off gap) and, near or beyond
+    /// touching, in force, it goes into the batch (which has room) with its geometry, rows
+    /// local from `i0`. Returns whether it did.
+    #[inline(always)]
+    fn take1(&self, b: &mut Batch, i: u32, j: u32, pair: usize, i0: usize) -> bool {
+        let (i, j) = (i as usize, j as usize);
+        let (si, sj) = (&self.sphere[i], &self.sphere[j]);
+        let (touch, dist2) = (si.r + sj.r, (si.x - sj.x).norm_squared());
+        let reach = touch + self.gap;
+        if dist2 >= reach * reach
+            || (dist2 >= touch * touch * (1.0 - 1e-9) && !self.in_force_exact(i, j))
+        {
+            return false;
+        }
+        let k = b.n.min(BATCH - 1);
+        set3(&mut b.input.d, k, &(si.x - sj.x));
+        (b.input.ri[k], b.input.rj[k]) = (si.r, sj.r);
+        (b.pair[k], b.row[k], b.second[k]) = (pair as u32, (i - i0) as u32, (j - i0) as u32);
+        b.n += 1;
+        true
+    }
+
+    /// [`PairKernel::take1`] for four pairs (see `avx::take4`).
+    #[inline(never)]
+    #[cold]
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    fn take4_slowly(&self, b: &mut Batch, pi: &[u32], pj: &[u32], pair: usize, i0: usize) -> u32 {
+        (0..4).fold(0, |m, l| {
+            m | (self.take1(b, pi[l], pj[l], pair + l, i0) as u32) << l
+        })
     }
 
     /// Evaluates the batch and adds its contacts to their rows, in order.
@@ -779,9 +786,11 @@ impl PairKernel<'_> {
         if n == 0 {
             return;
         }
-        b.locate(self, out.base, out.row_base);
-        b.fill(out.row_base, self.sphere, self.motion, out.history);
-        b.evaluate(self.laws, self.dt);
+        if self.one_law.is_none() {
+            b.locate(self, out.row_base);
+        }
+        b.fill(out.row_base, self.motion, out.history);
+        b.evaluate(self.laws, self.dt, self.one_law);
         // Torques cut to the forces' length: one bounds check serves both.
         let rows = out.force.len();
         let (out_force, out_torque) = (&mut *out.force, &mut out.torque[..rows]);
@@ -837,7 +846,8 @@ impl PairKernel<'_> {
     /// [`PairKernel::flush`] then reads the columns only, never a result on the stack.
     #[inline(never)]
     fn redo(&self, b: &mut Batch, k: usize) -> bool {
-        let q = b.input.get_with(k, self.laws[b.law[k] as usize]);
+        let law = self.one_law.unwrap_or(b.law[k]);
+        let q = b.input.get_with(k, self.laws[law as usize]);
         let r = if b.mid.ok[k] {
             // Sliding: the batch's geometry and contact radius are the scalar law's.
             let (g, arm_i, arm_j) = b.mid.geometry(k);
@@ -889,7 +899,7 @@ impl Worst {
 /// The range test and the batch's fill, four pairs at a time, with 256-bit vectors.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
 mod avx {
-    use super::{BatchIn, Col};
+    use super::{BATCH, Batch, BatchIn, Col, PairKernel};
     use std::arch::x86_64::*;
 
     /// Four rows of four doubles (`p[c]`, 16-byte aligned) as four columns.
@@ -917,29 +927,99 @@ mod avx {
         }
     }
 
-    /// The masks of [`super::range_mask`] for spheres `si[l]`, `sj[l]`: the scalar test's
-    /// operations, in its order, lane by lane.
+    /// [`crate::dem::PACK4`] for four doubles, as indices of their 32-bit halves.
+    #[cfg(target_feature = "avx2")]
+    const PACK_PD: [[i32; 8]; 16] = {
+        let mut t = [[0; 8]; 16];
+        let mut m = 0;
+        while m < 16 {
+            let mut k = 0;
+            while k < 4 {
+                t[m][2 * k] = 2 * crate::dem::PACK4[m][k];
+                t[m][2 * k + 1] = 2 * crate::dem::PACK4[m][k] + 1;
+                k += 1;
+            }
+            m += 1;
+        }
+        t
+    };
+
+    /// [`PairKernel::take1`] for the four pairs `(pi[l], pj[l])`, `l < 4`, local pairs
+    /// `pair..pair + 4`: the scalar test's operations, in its order, lane by lane; the pairs
+    /// that go into the batch are packed to its end, in order. Returns their bits.
     ///
     /// # Safety
-    /// `si`, `sj` point at [`super::Sphere`]s.
+    /// `pi` and `pj` hold at least four indices, each below `kernel.sphere.len()`; the batch
+    /// has room for four contacts.
+    #[cfg(target_feature = "avx2")]
     #[inline(always)]
-    pub(super) unsafe fn in_range4(
-        si: [*const f64; 4],
-        sj: [*const f64; 4],
-        gap: f64,
-    ) -> (u32, u32) {
-        // SAFETY: see the function's contract; the rest is lane-wise arithmetic.
+    pub(super) unsafe fn take4(
+        kernel: &PairKernel<'_>,
+        b: &mut Batch,
+        pi: &[u32],
+        pj: &[u32],
+        pair: usize,
+        i0: usize,
+    ) -> u32 {
+        // SAFETY: see the function's contract; the rest is lane-wise arithmetic and stores
+        // of four lanes at `b.n <= BATCH - 4`.
         unsafe {
-            let (a, b) = (transpose(si), transpose(sj));
-            let d = [0, 1, 2].map(|c| _mm256_sub_pd(a[c], b[c]));
+            let rows = |p: &[u32]| {
+                [0, 1, 2, 3].map(|c| {
+                    kernel
+                        .sphere
+                        .as_ptr()
+                        .add(*p.get_unchecked(c) as usize)
+                        .cast()
+                })
+            };
+            let (a, c) = (transpose(rows(pi)), transpose(rows(pj)));
+            let d = [0, 1, 2].map(|k| _mm256_sub_pd(a[k], c[k]));
             let sq = d.map(|d| _mm256_mul_pd(d, d));
             let dist2 = _mm256_add_pd(_mm256_add_pd(sq[0], sq[1]), sq[2]);
-            let touch = _mm256_add_pd(a[3], b[3]);
-            let reach = _mm256_add_pd(touch, _mm256_set1_pd(gap));
+            let touch = _mm256_add_pd(a[3], c[3]);
+            let reach = _mm256_add_pd(touch, _mm256_set1_pd(kernel.gap));
             let lt = _mm256_cmp_pd::<_CMP_LT_OQ>(dist2, _mm256_mul_pd(reach, reach));
             let touch2 = _mm256_mul_pd(_mm256_mul_pd(touch, touch), _mm256_set1_pd(1.0 - 1e-9));
             let ge = _mm256_cmp_pd::<_CMP_GE_OQ>(dist2, touch2);
-            (_mm256_movemask_pd(lt) as u32, _mm256_movemask_pd(ge) as u32)
+            let (near, touching) = (_mm256_movemask_pd(lt) as u32, _mm256_movemask_pd(ge) as u32);
+            if near & touching != 0 {
+                // Near or beyond touching (rare): whether the pair exerts a force at all is
+                // decided pair by pair, out of line (a call here would spill the vectors).
+                return kernel.take4_slowly(b, pi, pj, pair, i0);
+            }
+            let take = near;
+            let n = b.n;
+            debug_assert!(n + 4 <= BATCH);
+            let pd = _mm256_loadu_si256(PACK_PD[take as usize].as_ptr().cast());
+            let put = |col: &mut Col, v: __m256d| {
+                let v = _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(v), pd));
+                _mm256_storeu_pd(col.as_mut_ptr().add(n), v);
+            };
+            let input = &mut b.input;
+            put(&mut input.d[0], d[0]);
+            put(&mut input.d[1], d[1]);
+            put(&mut input.d[2], d[2]);
+            put(&mut input.ri, a[3]);
+            put(&mut input.rj, c[3]);
+            let ps = _mm_loadu_si128(crate::dem::PACK4[take as usize].as_ptr().cast());
+            let put = |col: &mut [u32; BATCH], v: __m128i| {
+                let v = _mm_permutevar_ps(_mm_castsi128_ps(v), ps);
+                _mm_storeu_ps(col.as_mut_ptr().add(n).cast(), v);
+            };
+            let base = _mm_set1_epi32(i0 as i32);
+            let (i, j) = (
+                _mm_loadu_si128(pi.as_ptr().cast()),
+                _mm_loadu_si128(pj.as_ptr().cast()),
+            );
+            put(&mut b.row, _mm_sub_epi32(i, base));
+            put(&mut b.second, _mm_sub_epi32(j, base));
+            put(
+                &mut b.pair,
+                _mm_add_epi32(_mm_set1_epi32(pair as i32), _mm_setr_epi32(0, 1, 2, 3)),
+            );
+            b.n = n + take.count_ones() as usize;
+            take
         }
     }
 
@@ -950,27 +1030,23 @@ mod avx {
         unsafe { _mm256_storeu_pd(c.as_mut_ptr(), v) }
     }
 
-    /// Contacts `k..k + 4` of a batch from the records of their particles: spheres
-    /// `(x, r)` and motions `(v, m, w, 1/|ω|)` of the first (`si`, `mi`) and second (`sj`,
-    /// `mj`). The differences are the scalar fill's, lane by lane.
+    /// Contacts `k..k + 4` of a batch from the motion records `(v, m, w, 1/|ω|)` of their
+    /// first (`mi`) and second (`mj`) particles. The differences are the scalar fill's,
+    /// lane by lane.
     ///
     /// # Safety
-    /// `si`, `sj` point at [`super::Sphere`]s, `mi`, `mj` at [`super::Motion`]s.
+    /// `mi`, `mj` point at [`super::Motion`]s.
     #[inline(always)]
     pub(super) unsafe fn fill4(
         b: &mut BatchIn,
         k: usize,
-        si: [*const f64; 4],
-        sj: [*const f64; 4],
         mi: [*const f64; 4],
         mj: [*const f64; 4],
     ) {
         let spin = |p: [*const f64; 4]| p.map(|p| p.wrapping_add(4));
         // SAFETY: see the function's contract (a motion is eight doubles: v, m, w, 1/|ω|).
-        let (xi, xj, vi, vj, wi, wj) = unsafe {
+        let (vi, vj, wi, wj) = unsafe {
             (
-                transpose(si),
-                transpose(sj),
                 transpose(mi),
                 transpose(mj),
                 transpose(spin(mi)),
@@ -979,14 +1055,11 @@ mod avx {
         };
         for c in 0..3 {
             // SAFETY: lane-wise arithmetic.
-            let (d, dv) = unsafe { (_mm256_sub_pd(xi[c], xj[c]), _mm256_sub_pd(vi[c], vj[c])) };
-            store(&mut b.d[c], k, d);
+            let dv = unsafe { _mm256_sub_pd(vi[c], vj[c]) };
             store(&mut b.dv[c], k, dv);
             store(&mut b.wi[c], k, wi[c]);
             store(&mut b.wj[c], k, wj[c]);
         }
-        store(&mut b.ri, k, xi[3]);
-        store(&mut b.rj, k, xj[3]);
         store(&mut b.mi, k, vi[3]);
         store(&mut b.mj, k, vj[3]);
         store(&mut b.si, k, wi[3]);
@@ -1087,7 +1160,7 @@ mod tests {
                 for (k, q) in chunk.iter().enumerate() {
                     b.push_input(k, q.law.jkr() as usize, q);
                 }
-                b.evaluate(&laws, dt);
+                b.evaluate(&laws, dt, None);
                 for (k, q) in chunk.iter().enumerate() {
                     let r = pair_scalar(q, dt).expect("in range");
                     let bits = |v: Vec3| v.map(f64::to_bits);
@@ -1138,42 +1211,111 @@ mod tests {
             .unzip()
     }
 
+    /// A kernel over `sphere` and `motion` (one material, JKR), without pairs of its own.
+    fn kernel<'a>(
+        sphere: &'a [Sphere],
+        motion: &'a [Motion],
+        material: &'a [u16],
+        laws: &'a [LawConstants],
+    ) -> PairKernel<'a> {
+        PairKernel {
+            sphere,
+            motion,
+            material,
+            laws,
+            n_mat: 1,
+            row_start: &[],
+            pair_i: &[],
+            pair_j: &[],
+            cross_slot: &[],
+            block_slot_start: &[],
+            one_law: None,
+            gap: 2e-4,
+            dt: 1e-5,
+            gravity: Vec3::zeros(),
+            watch: 0.3,
+        }
+    }
+
     #[test]
-    fn vector_range_test_is_the_scalar_one() {
-        let (sphere, _) = random_records(40, 11);
+    fn the_range_test_takes_exactly_the_pairs_in_force_with_their_geometry() {
+        let (sphere, motion) = random_records(40, 11);
+        let material = vec![0u16; 40];
+        // A cohesive law whose cut-off lies inside the kernel's gap: some pairs in range
+        // are beyond it.
+        let laws = [law(2.79)];
+        let kernel = kernel(&sphere, &motion, &material, &laws);
         let pairs: Vec<(u32, u32)> = (0..40u32)
             .flat_map(|i| (i + 1..40).map(move |j| (i, j)))
             .collect();
-        let (mut near, mut touching) = (0, 0);
-        for chunk in pairs.chunks(ROW_CHUNK - 1) {
-            let (pi, pj): (Vec<u32>, Vec<u32>) = chunk.iter().copied().unzip();
-            let gap = 2e-4;
-            let (m, t) = range_mask(&sphere, &pi, &pj, gap);
-            for (l, (&i, &j)) in pi.iter().zip(&pj).enumerate() {
-                let (si, sj) = (&sphere[i as usize], &sphere[j as usize]);
-                let dist2 = (si.x - sj.x).norm_squared();
-                let reach = si.r + sj.r + gap;
-                let touch = si.r + sj.r;
-                assert_eq!(
-                    m >> l & 1 == 1,
-                    dist2 < reach * reach,
-                    "range, pair {i} {j}"
-                );
-                assert_eq!(t >> l & 1 == 1, dist2 >= touch * touch * (1.0 - 1e-9));
-                near += (dist2 < reach * reach) as usize;
-                touching += (dist2 < reach * reach && dist2 >= touch * touch * 0.99) as usize;
+        let (pi, pj): (Vec<u32>, Vec<u32>) = pairs.iter().copied().unzip();
+        let i0 = 0;
+        let (mut taken, mut gap_only, mut first) = (0, 0, 0);
+        // Groups the vector test decides alone, and groups with a pair near touching.
+        let (mut fast, mut slow) = (0, 0);
+        for g in (0..pairs.len() - 4).step_by(4) {
+            let mut one = Batch::new();
+            let singly = (0..4).fold(0u32, |m, l| {
+                m | (kernel.take1(&mut one, pi[g + l], pj[g + l], g + l, i0) as u32) << l
+            });
+            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+            {
+                let mut four = Batch::new();
+                // SAFETY: four pairs of valid indices; an empty batch has room.
+                let m = unsafe { avx::take4(&kernel, &mut four, &pi[g..], &pj[g..], g, i0) };
+                assert_eq!(m, singly, "group {g}");
+                assert_eq!(four.n, one.n);
+                for k in 0..one.n {
+                    let (a, b) = (
+                        four.input.get_with(k, laws[0]),
+                        one.input.get_with(k, laws[0]),
+                    );
+                    let bits = |v: Vec3| v.map(f64::to_bits);
+                    assert_eq!(bits(a.d), bits(b.d));
+                    assert_eq!((a.ri, a.rj), (b.ri, b.rj));
+                    assert_eq!(
+                        (four.pair[k], four.row[k], four.second[k]),
+                        (one.pair[k], one.row[k], one.second[k])
+                    );
+                }
             }
-            assert_eq!(m >> pi.len(), 0, "no bits past the chunk");
+            // The definition: in range, and in force by the scalar law.
+            let mut k = 0;
+            let (mut near_any, mut touching_any) = (false, false);
+            for l in 0..4 {
+                let (i, j) = (pi[g + l] as usize, pj[g + l] as usize);
+                let (si, sj) = (&sphere[i], &sphere[j]);
+                let reach = si.r + sj.r + kernel.gap;
+                let near = (si.x - sj.x).norm_squared() < reach * reach;
+                let delta = si.r + sj.r - (si.x - sj.x).norm();
+                let force = contact::in_force(&laws[0], delta, si.r * sj.r / (si.r + sj.r));
+                assert_eq!(singly >> l & 1 == 1, near && force, "pair {i} {j}");
+                gap_only += (near && !force) as usize;
+                let touch = si.r + sj.r;
+                near_any |= near;
+                touching_any |=
+                    near && (si.x - sj.x).norm_squared() >= touch * touch * (1.0 - 1e-9);
+                if near && force {
+                    assert_eq!(one.input.d[0][k].to_bits(), (si.x - sj.x).x.to_bits());
+                    assert_eq!((one.row[k], one.second[k]), (i as u32, j as u32));
+                    assert_eq!(one.pair[k] as usize, g + l);
+                    first += (k == 0) as usize;
+                    k += 1;
+                }
+            }
+            taken += one.n;
+            fast += (near_any && !touching_any) as usize;
+            slow += touching_any as usize;
         }
         assert!(
-            near > 100 && touching > 5,
-            "{near} in range, {touching} near touching"
+            taken > 100 && gap_only > 3 && first > 10 && fast > 10 && slow > 10,
+            "{taken} taken, {gap_only} in range without force, groups {fast} fast, {slow} slow"
         );
     }
 
     #[test]
     fn batch_fill_copies_the_records() {
-        let (sphere, motion) = random_records(40, 12);
+        let (_, motion) = random_records(40, 12);
         let history: Vec<Vec3> = (0..100).map(|k| Vec3::repeat(k as f64 * 1e-6)).collect();
         let mut b = Batch::new();
         // An odd count: groups of four and a remainder.
@@ -1183,16 +1325,14 @@ mod tests {
             b.push(pair, row, second, 0);
         }
         let i0 = 2;
-        b.fill(i0, &sphere, &motion, &history);
+        b.fill(i0, &motion, &history);
         let bits = |v: Vec3| v.map(f64::to_bits);
         for (k, &(pair, row, second)) in contacts.iter().enumerate() {
             let (i, j) = (i0 + row, i0 + second);
             let q = b.input.get_with(k, law(0.0));
-            assert_eq!(bits(q.d), bits(sphere[i].x - sphere[j].x), "contact {k}");
-            assert_eq!(bits(q.dv), bits(motion[i].v - motion[j].v));
+            assert_eq!(bits(q.dv), bits(motion[i].v - motion[j].v), "contact {k}");
             assert_eq!(bits(q.wi), bits(motion[i].w));
             assert_eq!(bits(q.wj), bits(motion[j].w));
-            assert_eq!((q.ri, q.rj), (sphere[i].r, sphere[j].r));
             assert_eq!((q.mi, q.mj), (motion[i].m, motion[j].m));
             assert_eq!((q.si, q.sj), (motion[i].s, motion[j].s));
             assert_eq!(bits(q.xi), bits(history[pair]));

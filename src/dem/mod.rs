@@ -29,3 +29,22 @@ pub(crate) fn prefetch(p: *const u8) {
     #[cfg(not(target_arch = "x86_64"))]
     let _ = p;
 }
+
+/// For each 4-bit mask, the lanes it selects, lowest first (the lanes after them repeat
+/// lane 0): the permutation that packs the selected lanes of a 4-lane vector to its front.
+pub(crate) const PACK4: [[i32; 4]; 16] = {
+    let mut t = [[0; 4]; 16];
+    let mut m = 0;
+    while m < 16 {
+        let (mut l, mut n) = (0, 0);
+        while l < 4 {
+            if m & (1 << l) != 0 {
+                t[m][n] = l;
+                n += 1;
+            }
+            l += 1;
+        }
+        m += 1;
+    }
+    t
+};

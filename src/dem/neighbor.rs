@@ -551,24 +551,6 @@ mod avx_scan {
     use super::{CellOrder, Kept, Probe};
     use std::arch::x86_64::*;
 
-    /// For each 4-bit mask, the lanes it selects, lowest first (the rest: lane 0).
-    const COMPRESS: [[i32; 4]; 16] = {
-        let mut t = [[0; 4]; 16];
-        let mut m = 0;
-        while m < 16 {
-            let (mut l, mut n) = (0, 0);
-            while l < 4 {
-                if m & (1 << l) != 0 {
-                    t[m][n] = l;
-                    n += 1;
-                }
-                l += 1;
-            }
-            m += 1;
-        }
-        t
-    };
-
     /// Candidates `k..k + 4` (those of them below `k + left`): writes the indices of the
     /// pairs at the end of `kept` (lowest lane first) and returns how many there are.
     ///
@@ -610,7 +592,7 @@ mod avx_scan {
             ))) as u32;
             let inside = (1u32 << left.min(4)) - 1;
             let m = near & above & inside;
-            let lanes = _mm_loadu_si128(COMPRESS[m as usize].as_ptr().cast());
+            let lanes = _mm_loadu_si128(crate::dem::PACK4[m as usize].as_ptr().cast());
             let packed = _mm_permutevar_ps(_mm_castsi128_ps(j), lanes);
             _mm_storeu_ps(kept.j.as_mut_ptr().add(kept.n).cast(), packed);
             m.count_ones()

@@ -138,6 +138,9 @@ struct Scratch {
     wall_reach: WallReach,
     /// The largest radius (`None`: not known since the particles last changed).
     largest_radius: Option<f64>,
+    /// The material of every particle, when they share one (`None`: not known since the
+    /// particles last changed).
+    one_material: Option<Option<u16>>,
 }
 
 impl Scratch {
@@ -240,6 +243,7 @@ impl Simulation {
         self.slot_count.push(0);
         self.slots.push([EMPTY; WALL_SLOTS]);
         self.scratch.largest_radius = None;
+        self.scratch.one_material = None;
         self.neighbors.invalidate();
         self.forces_valid = false;
         Ok(i)
@@ -255,6 +259,7 @@ impl Simulation {
         }
         self.particles.retain(keep);
         self.scratch.largest_radius = None;
+        self.scratch.one_material = None;
         self.forget_contacts();
         Ok(())
     }
@@ -320,6 +325,7 @@ impl Simulation {
         self.scratch.predicted = None;
         self.scratch.wall_reach.invalidate();
         self.scratch.largest_radius = None;
+        self.scratch.one_material = None;
         &mut self.particles
     }
 
@@ -578,6 +584,11 @@ impl Simulation {
             // Left by a checkpoint of the former layout: no longer used.
             self.pair_out = Vec::new();
         }
+        let p = &self.particles;
+        let one_material = *self.scratch.one_material.get_or_insert_with(|| {
+            let (&first, rest) = p.material.split_first()?;
+            rest.iter().all(|&m| m == first).then_some(first)
+        });
         let materials = &self.materials;
         let n_mat = materials.len();
         let scratch = &mut self.scratch;
@@ -611,6 +622,7 @@ impl Simulation {
             pair_j: view.pair_j,
             cross_slot: view.cross_slot,
             block_slot_start: view.block_slot_start,
+            one_law: one_material.map(|m| (m as usize * (n_mat + 1)) as u32),
             gap,
             dt: dt_history,
             gravity: self.config.gravity,
