@@ -498,11 +498,11 @@ impl Batch {
 
     /// [`evaluate`] for the normal laws present in the batch.
     fn run<const UNIFORM: bool>(&mut self, law: &LawConstants, jkr: bool, hertz: bool, dt: f64) {
-        let (n, input, mid, out) = (self.n, &self.input, &mut self.mid, &mut self.out);
+        let (input, mid, out) = (&self.input, &mut self.mid, &mut self.out);
         match (jkr, hertz) {
-            (true, false) => evaluate::<JKR, UNIFORM>(input, law, mid, out, n, dt),
-            (false, _) => evaluate::<HERTZ, UNIFORM>(input, law, mid, out, n, dt),
-            (true, true) => evaluate::<MIXED, UNIFORM>(input, law, mid, out, n, dt),
+            (true, false) => evaluate::<JKR, UNIFORM>(input, law, mid, out, dt),
+            (false, _) => evaluate::<HERTZ, UNIFORM>(input, law, mid, out, dt),
+            (true, true) => evaluate::<MIXED, UNIFORM>(input, law, mid, out, dt),
         }
     }
 }
@@ -567,12 +567,12 @@ fn evaluate<const MODE: u8, const UNIFORM: bool>(
     law: &LawConstants,
     mid: &mut BatchMid,
     out: &mut BatchOut,
-    n: usize,
     dt: f64,
 ) {
-    // Whole groups of four: the lanes past the batch's end compute on stale inputs (no
-    // trap, never read), where a remainder would take the scalar loop's far slower path.
-    let n = n.next_multiple_of(4).min(BATCH);
+    // The whole batch, always: the lanes past its contacts compute on stale inputs (no
+    // trap, never read). A count known only at run time cost a remainder loop and its masks
+    // per batch (as much as a dozen contacts), and batches are nearly always full.
+    let n = BATCH;
     for k in 0..n {
         let q = input.get_with(k, if UNIFORM { *law } else { input.law(k) });
         let (g, arm_i, arm_j) = geometry(&q);
