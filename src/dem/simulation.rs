@@ -112,6 +112,15 @@ const EMPTY: WallSlot = WallSlot {
     point: Vec3::new(0.0, 0.0, 0.0),
 };
 
+/// What a particle's wall or triangle contact gave its boundary in the last step, as the
+/// gather lists it for the boundary sums.
+#[derive(Debug, Clone, Copy)]
+struct BoundaryForce {
+    key: u64,
+    force: Vec3,
+    point: Vec3,
+}
+
 /// Former per-pair output, kept only so the checkpoint layout is unchanged (always empty now).
 #[derive(Debug, Clone, Copy, Default, serde::Serialize, serde::Deserialize)]
 struct PairOut {
@@ -136,6 +145,8 @@ struct Scratch {
     slot_count_next: Vec<u8>,
     /// Which particles the gather tests against the plane walls.
     wall_reach: WallReach,
+    /// The boundary forces of each gather chunk's particles, in particle order.
+    boundary_forces: Vec<Vec<BoundaryForce>>,
     /// The largest radius (`None`: not known since the particles last changed).
     largest_radius: Option<f64>,
     /// The material of every particle, when they share one (`None`: not known since the
@@ -707,14 +718,18 @@ impl Simulation {
         let slots_at = self.slots.as_ptr() as usize;
         const AHEAD: usize = 8;
         const CHUNK: usize = 512;
+        scratch
+            .boundary_forces
+            .resize_with(n.div_ceil(CHUNK), Vec::new);
         let report = state
             .par_chunks_mut(CHUNK)
             .zip(scratch.sphere.par_chunks_mut(CHUNK))
             .zip(scratch.motion.par_chunks_mut(CHUNK))
             .zip(self.slots.par_chunks_mut(CHUNK))
             .zip(new_count.par_chunks_mut(CHUNK))
+            .zip(scratch.boundary_forces.par_iter_mut())
             .enumerate()
-            .map(|(c, ((((q, sphere), motion), slots), new))| {
+            .map(|(c, (((((q, sphere), motion), slots), new), listed))| {
                 // A plain loop per chunk: the report stays in registers. Every slice cut to
                 // the chunk's length, so that indexing them needs no bounds checks.
                 let mut report = GatherReport::NONE;
@@ -727,6 +742,7 @@ impl Simulation {
                 // Forces first, then (integrating) the kicks and drift in a loop of their
                 // own: straight-line code, with no call inside to spill its registers.
                 new.copy_from_slice(old);
+                listed.clear();
                 for k in 0..n {
                     let i = i0 + k;
                     // Most particles need nothing here: no wall near, no mesh, no share.
@@ -752,6 +768,11 @@ impl Simulation {
                         if worst > report.worst {
                             (report.worst, report.worst_at) = (worst, i);
                         }
+                        listed.extend(slots[..*count as usize].iter().map(|s| BoundaryForce {
+                            key: s.key,
+                            force: s.force,
+                            point: s.point,
+                        }));
                     }
                     qf[k] = force;
                     qt[k] = torque;
@@ -808,7 +829,8 @@ impl Simulation {
             });
         }
 
-        // 3. Boundary force records, summed in particle order (deterministic).
+        // 3. Boundary force records, summed in particle order (deterministic), from the
+        // gather's lists: the particles' slot arrays are cold by now, and few have any.
         for w in &mut self.walls {
             w.force = Vec3::zeros();
         }
@@ -817,16 +839,14 @@ impl Simulation {
             m.torque = Vec3::zeros();
             m.triangle_force.iter_mut().for_each(|f| *f = Vec3::zeros());
         }
-        for i in 0..self.particles.len() {
-            for s in &self.slots[i][..self.slot_count[i] as usize] {
-                if s.key & PLANE != 0 {
-                    self.walls[(s.key & !PLANE) as usize].force += s.force;
-                } else {
-                    let m = &mut self.meshes[(s.key >> 32) as usize];
-                    m.force += s.force;
-                    m.torque += (s.point - m.torque_reference).cross(&s.force);
-                    m.triangle_force[(s.key & 0xffff_ffff) as usize] += s.force;
-                }
+        for s in self.scratch.boundary_forces.iter().flatten() {
+            if s.key & PLANE != 0 {
+                self.walls[(s.key & !PLANE) as usize].force += s.force;
+            } else {
+                let m = &mut self.meshes[(s.key >> 32) as usize];
+                m.force += s.force;
+                m.torque += (s.point - m.torque_reference).cross(&s.force);
+                m.triangle_force[(s.key & 0xffff_ffff) as usize] += s.force;
             }
         }
         Ok(())
