@@ -720,15 +720,20 @@ mod tests {
         pairs
     }
 
+    /// `n` spheres of radius 4–6 mm at random in a cube of side `side`.
+    fn cloud(rng: &mut impl Rng, n: usize, side: f64) -> Vec<Sphere> {
+        (0..n)
+            .map(|_| Sphere {
+                x: Vec3::new(rng.random(), rng.random(), rng.random()) * side,
+                r: rng.random_range(0.004..0.006),
+            })
+            .collect()
+    }
+
     #[test]
     fn the_vector_scan_finds_what_the_scalar_scan_finds() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let spheres: Vec<Sphere> = (0..400)
-            .map(|_| Sphere {
-                x: Vec3::new(rng.random(), rng.random(), rng.random()) * 0.05,
-                r: rng.random_range(0.004..0.006),
-            })
-            .collect();
+        let spheres = cloud(&mut rng, 400, 0.05);
         // Cell order: any permutation will do for the scan.
         let mut order: Vec<u32> = (0..400).collect();
         order.sort_by_key(|&j| ((spheres[j as usize].x.z * 1e4) as i64, j));
@@ -767,12 +772,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         // A dense polydisperse cloud, and one large sphere among small ones: its row holds
         // far more pairs than the build's candidate buffer (64).
-        let cloud: Vec<Sphere> = (0..3000)
-            .map(|_| Sphere {
-                x: Vec3::new(rng.random(), rng.random(), rng.random()) * 0.15,
-                r: rng.random_range(0.004..0.006),
-            })
-            .collect();
+        let dense = cloud(&mut rng, 3000, 0.15);
         let mut big = vec![Sphere {
             x: Vec3::repeat(0.05),
             r: 0.03,
@@ -782,7 +782,7 @@ mod tests {
             r: 0.002,
         }));
         // `wide`: the case whose widest row must exceed the buffer.
-        for (spheres, skin, wide) in [(cloud, 0.001, false), (big, 0.0005, true)] {
+        for (spheres, skin, wide) in [(dense, 0.001, false), (big, 0.0005, true)] {
             let mut nl = NeighborList::new(skin);
             nl.build(&spheres, &[]);
             let listed: Vec<(u32, u32)> =
