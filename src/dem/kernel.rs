@@ -9,10 +9,10 @@
 //! contacts, whose other inputs are transposed from the particles' records into a structure
 //! of arrays; the contact law runs over the batch without branches, which the compiler turns
 //! into SIMD. Contacts that slide, or whose cube root needs the slow routine, are evaluated
-//! again one at a time by the scalar law. Every operation is the scalar law's, in the same order: batching changes
-//! no bit of a contact's force. Each particle's force is summed in a fixed order (gravity,
-//! then its block's pairs in list order, then the block-crossing shares), which depends on the
-//! particle count only, never on the thread count.
+//! again one at a time by the scalar law. Every operation is the scalar law's, in the same
+//! order: batching changes no bit of a contact's force. Each particle's force is summed in a
+//! fixed order (gravity, then its block's pairs in list order, then the block-crossing
+//! shares), which depends on the particle count only, never on the thread count.
 
 use crate::dem::contact::{
     self, ContactGeometry, LawConstants, jkr,
