@@ -137,10 +137,28 @@ fn results_do_not_depend_on_thread_count() {
         pool.install(|| {
             let mut s = small_system();
             s.run(400).unwrap();
-            state(&s)
+            // The fingerprint adds the wall and plate force records to the state.
+            (state(&s), s.state_hash())
         })
     };
     assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn the_state_hash_sees_a_single_bit() {
+    let mut a = small_system();
+    a.run(100).unwrap();
+    let b = a.clone();
+    assert_eq!(a.state_hash(), b.state_hash());
+    let mut c = b.clone();
+    c.particles_mut().velocity[7].y = c.particles().velocity[7].y.next_up();
+    assert_ne!(a.state_hash(), c.state_hash(), "a velocity one ulp off");
+    let mut d = b.clone();
+    d.walls[0].force.z = d.walls[0].force.z.next_down();
+    assert_ne!(a.state_hash(), d.state_hash(), "a wall force one ulp off");
+    let mut e = b;
+    e.meshes[0].triangle_force[3].x += 1e-3;
+    assert_ne!(a.state_hash(), e.state_hash(), "a triangle force changed");
 }
 
 #[test]

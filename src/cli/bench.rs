@@ -111,7 +111,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     )?;
                     if !a.json {
                         println!(
-                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s  {:.2} pairs, {:.2} contacts per particle",
+                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s  {:.2} pairs, {:.2} contacts per particle  state {}",
                             r.particles,
                             r.threads,
                             r.case,
@@ -120,7 +120,8 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                             r.wall_s,
                             r.particle_steps_per_s / 1e6,
                             r.pairs_per_particle,
-                            r.contacts_per_particle
+                            r.contacts_per_particle,
+                            r.state_hash
                         );
                     }
                     results.push(r);

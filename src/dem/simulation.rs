@@ -360,6 +360,33 @@ impl Simulation {
             .count()
     }
 
+    /// A fingerprint of the state, bit for bit: FNV-1a over the particles' positions,
+    /// velocities, spins, forces and torques and every wall's and mesh's force record (mesh
+    /// torque and per-triangle forces included). Equal fingerprints after the same steps
+    /// mean the same run; it is how a change that must not alter results is checked, and
+    /// how 1 and 2 threads are seen to agree.
+    pub fn state_hash(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut add = |v: &Vec3| {
+            for x in v.iter() {
+                for b in x.to_bits().to_le_bytes() {
+                    h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+                }
+            }
+        };
+        let p = &self.particles;
+        for c in [&p.position, &p.velocity, &p.omega, &p.force, &p.torque] {
+            c.iter().for_each(&mut add);
+        }
+        self.walls.iter().for_each(|w| add(&w.force));
+        for m in &self.meshes {
+            add(&m.force);
+            add(&m.torque);
+            m.triangle_force.iter().for_each(&mut add);
+        }
+        h
+    }
+
     /// Neighbour-list builds so far.
     pub fn neighbor_builds(&self) -> u64 {
         self.neighbors.builds

@@ -253,6 +253,9 @@ pub struct BenchResult {
     pub pairs_per_particle: f64,
     /// Pairs in contact per particle at the end (each pair counted once).
     pub contacts_per_particle: f64,
+    /// [`Simulation::state_hash`] after the timed steps, hex: equal for the same bed, case,
+    /// model and step counts at any thread count, and across changes that keep results.
+    pub state_hash: String,
 }
 
 /// Times `steps` steps after `warmup` untimed ones on `threads` threads.
@@ -290,6 +293,7 @@ pub fn time_steps(
             neighbor_builds: sim.neighbor_builds() - builds,
             pairs_per_particle: sim.neighbor_pairs() as f64 / sim.particles().len() as f64,
             contacts_per_particle: sim.pairs_in_contact() as f64 / sim.particles().len() as f64,
+            state_hash: format!("{:016x}", sim.state_hash()),
         })
     })
 }
