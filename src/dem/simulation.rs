@@ -712,7 +712,8 @@ impl Simulation {
             });
         let shares = &scratch.shares;
         let bounds = Boundaries {
-            materials,
+            laws: &scratch.laws,
+            n_mat,
             reach: &scratch.wall_reach,
             walls: &self.walls,
             meshes: &self.meshes,
@@ -743,7 +744,7 @@ impl Simulation {
         new_count.clear();
         new_count.resize(old_count.len(), 0);
         let slots_at = self.slots.as_ptr() as usize;
-        const AHEAD: usize = 8;
+        const AHEAD: usize = 32;
         const CHUNK: usize = 512;
         scratch
             .boundary_forces
@@ -772,14 +773,26 @@ impl Simulation {
                 listed.clear();
                 for k in 0..n {
                     let i = i0 + k;
+                    // Looked ahead from every particle, busy or not: particles with wall
+                    // contacts come in short runs, and one looked ahead from its busy
+                    // neighbours only was often reached before its slots were.
+                    if let Some(&c) = old_count.get(i + AHEAD)
+                        && c > 0
+                    {
+                        let at =
+                            slots_at + (i + AHEAD) * std::mem::size_of::<[WallSlot; WALL_SLOTS]>();
+                        let end = at + c as usize * std::mem::size_of::<WallSlot>();
+                        // Every line of the slots in use: one slot (80 bytes) spans two or three.
+                        for line in (at & !63..end).step_by(64) {
+                            crate::dem::prefetch(line as *const u8);
+                        }
+                        if let Some(m) = motion.get(k + AHEAD) {
+                            crate::dem::prefetch((m as *const Motion).cast());
+                        }
+                    }
                     // Most particles need nothing here: no wall near, no mesh, no share.
                     if old[k] == 0 && !bounds.reach.busy(i) {
                         continue;
-                    }
-                    if old_count.get(i + AHEAD).is_some_and(|&c| c > 0) {
-                        let at =
-                            slots_at + (i + AHEAD) * std::mem::size_of::<[WallSlot; WALL_SLOTS]>();
-                        crate::dem::prefetch(at as *const u8);
                     }
                     let s = &sphere[k];
                     let (mut force, mut torque) = (qf[k], qt[k]);
@@ -1098,7 +1111,10 @@ struct Touch {
 
 /// What wall and mesh contacts read besides the particle.
 struct Boundaries<'a> {
-    materials: &'a MaterialSet,
+    /// Law constants per material pair, `laws[a * n_mat + b]` (the kernel's table): a wall
+    /// contact would otherwise take three square roots per step to remake its factors.
+    laws: &'a [LawConstants],
+    n_mat: usize,
     /// Which particles may touch a wall.
     reach: &'a WallReach,
     walls: &'a [PlaneWall],
@@ -1195,10 +1211,16 @@ impl Boundaries<'_> {
 
         // Carry histories: same key first, else inherit from a vanished contact on the same mesh
         // (a particle sliding across a shared edge keeps its spring).
-        // Slots past `count` are empty: only the used ones are copied (the slot arrays are cold).
+        // Slots past `count` are empty: only the used ones are copied (the slot arrays are cold),
+        // one by one over the fixed slot count, so that the copies stay inline (a call to the
+        // C library's memcpy here took 4 % of a settled step, as long as the wall law).
         let old_n = *count as usize;
         let mut old = [EMPTY; WALL_SLOTS];
-        old[..old_n].copy_from_slice(&slots[..old_n]);
+        for k in 0..WALL_SLOTS {
+            if k < old_n {
+                old[k] = slots[k];
+            }
+        }
         let mut used = [false; WALL_SLOTS];
         let mut new_n = 0usize;
         let mut worst: f64 = 0.0;
@@ -1227,13 +1249,15 @@ impl Boundaries<'_> {
                 normal: n,
                 relative_velocity: v_rel,
                 r_star: r,
-                m_star: p.mass[i],
+                // The record's copy of the mass: the particle array is cold here.
+                m_star: m.m,
             };
-            let k = self.materials.constants(mat, t.material as usize);
-            if let Some(c) = contact::pair_force(k, &g, &mut hist, self.dt) {
+            let lc = &self.laws[mat * self.n_mat + t.material as usize];
+            if let Some(c) = contact::pair_force_with(&lc.pair, &lc.factors, &g, &mut hist, self.dt)
+            {
                 *force += c.force;
                 *torque += -n.cross(&c.tangential) * arm
-                    + rolling_torque(k.rolling_friction, c.repulsive_normal, arm, &omega);
+                    + rolling_torque(lc.pair.rolling_friction, c.repulsive_normal, arm, &omega);
                 worst = worst.max(delta / r);
                 if new_n < WALL_SLOTS {
                     slots[new_n] = WallSlot {
@@ -1272,7 +1296,16 @@ fn dedupe_mesh_touches(touches: &mut [Option<Touch>], mesh: &MovingMesh, radius:
         a.partial_cmp(&b).unwrap_or(std::cmp::Ordering::Equal)
     });
     let eps = 1e-9 + 1e-7 * radius;
-    let all: Vec<Touch> = touches.iter().flatten().copied().collect();
+    // The touches as found (all present on entry), on the stack: this runs for most
+    // particles near a mesh every step.
+    let mut found = [None; 16];
+    for (k, f) in found.iter_mut().enumerate() {
+        // One by one, to stay inline (see `contacts`).
+        if let Some(t) = touches.get(k) {
+            *f = *t;
+        }
+    }
+    let all = found[..touches.len()].iter().flatten();
     for k in 0..touches.len() {
         let Some(t) = touches[k] else { continue };
         let duplicate = touches[..k]
@@ -1280,7 +1313,7 @@ fn dedupe_mesh_touches(touches: &mut [Option<Touch>], mesh: &MovingMesh, radius:
             .flatten()
             .any(|kept| (kept.point - t.point).norm() <= eps);
         let not_minimum = !t.face
-            && all.iter().any(|u| {
+            && all.clone().any(|u| {
                 if (u.point - t.point).norm() <= eps {
                     return false;
                 }
