@@ -17,6 +17,41 @@ pub use mesh::{TriMesh, Vec3};
 pub use simulation::{SimConfig, Simulation};
 pub use surface::{Motion, MovingMesh, PlaneWall};
 
+/// FNV-1a over bytes: the fingerprints of states and inputs ([`Simulation::state_hash`],
+/// a tool pass's inputs), where equal means bit for bit equal.
+#[derive(Debug, Clone, Copy)]
+pub struct Fingerprint(u64);
+
+impl Default for Fingerprint {
+    fn default() -> Self {
+        Fingerprint(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fingerprint {
+    /// Adds bytes.
+    pub fn bytes(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+
+    /// Adds the bits of a number.
+    pub fn f64(&mut self, x: f64) {
+        self.bytes(&x.to_bits().to_le_bytes());
+    }
+
+    /// Adds the bits of a vector's components.
+    pub fn vec3(&mut self, v: &Vec3) {
+        v.iter().for_each(|&x| self.f64(x));
+    }
+
+    /// The hash so far.
+    pub fn value(&self) -> u64 {
+        self.0
+    }
+}
+
 /// Asks the CPU to fetch the cache line at `p` (a hint: nothing is read, any address is
 /// allowed; a no-op off x86-64).
 #[inline(always)]

@@ -366,14 +366,8 @@ impl Simulation {
     /// mean the same run; it is how a change that must not alter results is checked, and
     /// how 1 and 2 threads are seen to agree.
     pub fn state_hash(&self) -> u64 {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let mut add = |v: &Vec3| {
-            for x in v.iter() {
-                for b in x.to_bits().to_le_bytes() {
-                    h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-                }
-            }
-        };
+        let mut h = crate::dem::Fingerprint::default();
+        let mut add = |v: &Vec3| h.vec3(v);
         let p = &self.particles;
         for c in [&p.position, &p.velocity, &p.omega, &p.force, &p.torque] {
             c.iter().for_each(&mut add);
@@ -384,7 +378,7 @@ impl Simulation {
             add(&m.torque);
             m.triangle_force.iter().for_each(&mut add);
         }
-        h
+        h.value()
     }
 
     /// Neighbour-list builds so far.
