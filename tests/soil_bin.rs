@@ -6,7 +6,9 @@ use std::sync::OnceLock;
 use subsoil::dem::mesh::{TriMesh, Vec3};
 use subsoil::scenario::soil_bin::bed::{Bed, layer_of, prepared_bed};
 use subsoil::scenario::soil_bin::spec::BinSpec;
-use subsoil::scenario::soil_bin::tool_pass::{ForceSample, TillOutcome, run_tool_pass};
+use subsoil::scenario::soil_bin::tool_pass::{
+    ForceSample, TillOutcome, pass_inputs, run_tool_pass,
+};
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -47,6 +49,31 @@ fn plate(width: f64, depth: f64) -> TriMesh {
 fn pass(mesh: &TriMesh, depth: f64, speed: f64) -> TillOutcome {
     let mut quiet = |_: &subsoil::dem::Simulation, _: &ForceSample, _: f64| {};
     run_tool_pass(bed(), "plate", mesh, depth, speed, None, &mut quiet).unwrap()
+}
+
+#[test]
+fn a_pass_is_reused_only_for_the_same_inputs() {
+    // What `till` and `compare` compare with a finished pass before reusing it.
+    let bed = bed();
+    let mesh = plate(0.1, 0.06);
+    let base = pass_inputs(bed, "plate", &mesh, 0.06, 5.0);
+    assert_eq!(base, pass_inputs(bed, "plate", &mesh.clone(), 0.06, 5.0));
+    let mut edited = mesh.clone();
+    edited.vertices[3].z += 1e-4;
+    let mut rebuilt = bed.clone();
+    rebuilt.sim.particles_mut().position[0].x += 1e-9;
+    for (what, other) in [
+        (
+            "tool geometry",
+            pass_inputs(bed, "plate", &edited, 0.06, 5.0),
+        ),
+        ("tool name", pass_inputs(bed, "plate 2", &mesh, 0.06, 5.0)),
+        ("depth", pass_inputs(bed, "plate", &mesh, 0.061, 5.0)),
+        ("speed", pass_inputs(bed, "plate", &mesh, 0.06, 5.5)),
+        ("bed", pass_inputs(&rebuilt, "plate", &mesh, 0.06, 5.0)),
+    ] {
+        assert_ne!(base, other, "a changed {what} must not reuse the pass");
+    }
 }
 
 #[test]

@@ -5,7 +5,7 @@ use crate::dem::simulation::Simulation;
 use crate::design::{build_mesh, load_design};
 use crate::scenario::soil_bin::bed::Bed;
 use crate::scenario::soil_bin::outputs::{VtkSeriesWriter, write_particles, write_till_outputs};
-use crate::scenario::soil_bin::tool_pass::{ForceSample, TillResult, run_tool_pass};
+use crate::scenario::soil_bin::tool_pass::{ForceSample, TillResult, pass_inputs, run_tool_pass};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 
@@ -39,23 +39,34 @@ pub fn run_case(
     vtk: bool,
     force: bool,
 ) -> anyhow::Result<TillResult> {
+    let design = load_design(design_path)?;
+    let mesh = build_mesh(&design)?;
+    let inputs = pass_inputs(
+        bed,
+        design.name(),
+        &mesh,
+        design.working_depth_m(),
+        speed_kmh,
+    );
     let summary = out.join("summary.json");
     if !force
         && let Ok(text) = std::fs::read_to_string(&summary)
         && let Ok(done) = serde_json::from_str::<TillResult>(&text)
-        && done.preset == bed.spec.name
-        && done.seed == bed.seed
-        && done.speed_kmh == speed_kmh
     {
+        if done.inputs == inputs {
+            eprintln!(
+                "{}: finished earlier, reusing {}",
+                done.design,
+                summary.display()
+            );
+            return Ok(done);
+        }
         eprintln!(
-            "{}: finished earlier, reusing {}",
+            "{}: {} is of other inputs (the design, the bed, its preset or the speed changed since): running it again",
             done.design,
             summary.display()
         );
-        return Ok(done);
     }
-    let design = load_design(design_path)?;
-    let mesh = build_mesh(&design)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let pb = super::progress_bar(1000, "‰ of the pass");
     pb.set_message(format!("{} at {speed_kmh} km/h", design.name()));

@@ -74,6 +74,34 @@ pub struct TillResult {
     pub sim_time_s: f64,
     /// Wall-clock time of the pass, s.
     pub wall_s: f64,
+    /// [`pass_inputs`] of the pass (empty in results written before it existed).
+    #[serde(default)]
+    pub inputs: String,
+}
+
+/// A fingerprint (hex) of everything a pass's result depends on: the bed's state bit for bit,
+/// its preset and seed, the tool's name and triangles, its working depth and the speed. A
+/// finished or half-done pass is reused only when its inputs match, so that an edited design
+/// or a rebuilt bed runs again.
+pub fn pass_inputs(
+    bed: &Bed,
+    design_name: &str,
+    mesh: &TriMesh,
+    working_depth_m: f64,
+    speed_kmh: f64,
+) -> String {
+    let mut h = crate::dem::Fingerprint::default();
+    h.bytes(&bed.sim.state_hash().to_le_bytes());
+    h.bytes(bed.spec.name.as_bytes());
+    h.bytes(&bed.seed.to_le_bytes());
+    h.bytes(design_name.as_bytes());
+    mesh.vertices.iter().for_each(|v| h.vec3(v));
+    for t in &mesh.triangles {
+        t.iter().for_each(|i| h.bytes(&i.to_le_bytes()));
+    }
+    h.f64(working_depth_m);
+    h.f64(speed_kmh);
+    format!("{:016x}", h.value())
 }
 
 /// The resumable state of a pass.
@@ -210,8 +238,9 @@ pub fn run_tool_pass(
     observer: &mut dyn PassObserver,
 ) -> Result<TillOutcome> {
     let k = kinematics(bed, mesh, working_depth_m, speed_kmh)?;
+    let inputs = pass_inputs(bed, design_name, mesh, working_depth_m, speed_kmh);
     let case = format!(
-        "{design_name}|{speed_kmh}|{}|{}|{}",
+        "{design_name}|{speed_kmh}|{}|{}|{}|{inputs}",
         bed.spec.name,
         bed.seed,
         mesh.len()
@@ -404,6 +433,7 @@ pub fn run_tool_pass(
         steps: sim.step_count,
         sim_time_s: sim.time,
         wall_s,
+        inputs,
     };
     Ok(TillOutcome {
         result,
