@@ -1205,9 +1205,9 @@ impl Boundaries<'_> {
 
         // Carry histories: same key first, else inherit from a vanished contact on the same mesh
         // (a particle sliding across a shared edge keeps its spring).
-        // Slots past `count` are empty: only the used ones are copied (the slot arrays are cold),
-        // one by one over the fixed slot count, so that the copies stay inline (a call to the
-        // C library's memcpy here took 4 % of a settled step, as long as the wall law).
+        // Slots past `count` are empty: only the used ones are copied (the slot arrays are cold;
+        // the gather prefetches them), one by one over the fixed slot count, so that the copy
+        // stays inline instead of a call into the C library's memcpy.
         let old_n = *count as usize;
         let mut old = [EMPTY; WALL_SLOTS];
         for k in 0..WALL_SLOTS {
