@@ -3,7 +3,7 @@
 
 Each of our runs is compared with LIGGGHTS on the same bed and case at the same thread/process
 count: settled with the peer's run.sh, plate with scripts/liggghts/plate.sh. The plate is also
-compared with LIGGGHTS settled, the reference used before the peer's plate deck existed."""
+compared with LIGGGHTS settled, the reference used before our LIGGGHTS plate deck existed."""
 import json
 import statistics
 import sys
