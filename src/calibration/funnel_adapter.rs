@@ -1,62 +1,47 @@
-//! The virtual funnel test (SPEC §4) as an [`AngleOfRepose`] problem for the calibration
-//! pipeline.
+//! The virtual heap tests (SPEC §4: metered funnel or lifted cylinder) as an [`AngleOfRepose`]
+//! problem for the calibration pipeline.
 
 use crate::calibration::pipeline::AngleOfRepose;
 use crate::error::{Error, Result};
-use crate::scenario::funnel::{FunnelSpec, run_funnel};
+use crate::scenario::repose::{HeapTest, HeapTestSpec, Outcome};
 use crate::soil::SoilModel;
 
-/// Funnel test settings as a calibration scenario. The particle radius is the layer's (the
-/// calibration file's `particle_radius_mm` override sets it in the model, so it is part of every
-/// run's cache key).
+/// A heap test as a calibration scenario. Its geometry is in particle diameters, so the same
+/// settings serve every radius; the radius is the layer's (part of every run's cache key).
 #[derive(Debug, Clone)]
 pub struct FunnelAngle {
-    /// The test's settings (`calibration/funnel.json`).
-    pub spec: FunnelSpec,
-    /// When set, every length of the funnel is scaled by (layer radius / this radius), so coarse
-    /// particles see the same funnel in particle diameters as particles of this radius do.
-    pub scale_from_radius_mm: Option<f64>,
+    /// The test's settings (`calibration/funnel.json` or `calibration/cylinder.json`).
+    pub spec: HeapTestSpec,
     /// A run that hits the time limit before the heap is at rest is an error (default), rather
     /// than an angle of a heap still moving.
     pub require_settled: bool,
+    /// Outcome classes whose angle is accepted (default: cones only).
+    pub accept: Vec<Outcome>,
 }
 
 impl FunnelAngle {
-    /// The test as written, no scaling, settled heaps required.
-    pub fn new(spec: FunnelSpec) -> Self {
+    /// The test as written, settled cones required.
+    pub fn new(spec: HeapTestSpec) -> Self {
         FunnelAngle {
             spec,
-            scale_from_radius_mm: None,
             require_settled: true,
-        }
-    }
-
-    /// The spec used for a layer of radius `radius_mm`.
-    pub fn spec_for(&self, radius_mm: f64) -> FunnelSpec {
-        match self.scale_from_radius_mm {
-            Some(r0) if r0 > 0.0 => self.spec.scaled(radius_mm / r0),
-            _ => self.spec.clone(),
+            accept: vec![Outcome::Cone],
         }
     }
 }
 
 impl AngleOfRepose for FunnelAngle {
     fn angle_deg(&self, model: &SoilModel, layer: usize, seed: u64) -> Result<f64> {
-        let radius_mm = model
-            .layers
-            .get(layer)
-            .map(|l| l.particle_radius_mm)
-            .ok_or_else(|| Error::Input {
-                file: "funnel test".into(),
-                message: format!(
-                    "layer index {layer} of a model with {} layers",
-                    model.layers.len()
-                ),
-            })?;
-        let spec = self.spec_for(radius_mm);
-        let r = run_funnel(model, layer, &spec, None, seed, |_, _| {})?;
-        let fail = |why: &str| Error::Input {
-            file: "funnel test".into(),
+        let test = HeapTest {
+            model: model.clone(),
+            layer,
+            spec: self.spec.clone(),
+            radius_m: None,
+            seed,
+        };
+        let r = test.run(|_| {})?;
+        let fail = |why: String| Error::Input {
+            file: format!("{} test", self.spec.test.as_str()),
             message: format!(
                 "layer {} seed {seed}: {why} (after {:.2} s simulated); warnings: {}",
                 r.layer,
@@ -64,14 +49,22 @@ impl AngleOfRepose for FunnelAngle {
                 r.warnings.join("; ")
             ),
         };
-        if r.clogged {
-            return Err(fail("the funnel clogged"));
+        if !self.accept.contains(&r.outcome) {
+            return Err(fail(format!(
+                "the heap is a {} (accepted: {})",
+                r.outcome,
+                self.accept
+                    .iter()
+                    .map(|o| o.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
         }
         if self.require_settled && !r.settled {
-            return Err(fail("the heap was not at rest at the time limit"));
+            return Err(fail("the heap was not at rest at the time limit".into()));
         }
         if !r.angle_deg.is_finite() {
-            return Err(fail("the heap's angle could not be measured"));
+            return Err(fail("the heap's angle could not be measured".into()));
         }
         Ok(r.angle_deg)
     }
@@ -85,8 +78,8 @@ impl AngleOfRepose for FunnelAngle {
             }
         }
         format!(
-            "funnel/v1 {} scale_from_radius_mm={:?} require_settled={}",
-            v, self.scale_from_radius_mm, self.require_settled
+            "heap/v2 {} require_settled={} accept={:?}",
+            v, self.require_settled, self.accept
         )
     }
 }

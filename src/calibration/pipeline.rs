@@ -141,6 +141,53 @@ pub struct Solution {
     pub attainable_deg: Option<[f64; 2]>,
     /// How it was found.
     pub method: String,
+    /// One-factor calibrations: the 95 % interval of the recovered value, file units (see
+    /// [`one_factor_interval`]).
+    pub interval_95: Option<[f64; 2]>,
+}
+
+/// The 95 % interval of a one-factor inverse solve `x̂` (coded units) by the delta method: the
+/// model's prediction variance at `x̂` (residual variance × f(x̂)ᵀ(XᵀX)⁻¹f(x̂)) plus the variance of
+/// the measured mean (sample variance of the repeats / their count; none without repeats), over
+/// the model's slope there, squared; Student t with the model's residual degrees of freedom.
+/// `None` when the slope vanishes or the model leaves no residual degrees of freedom.
+pub fn one_factor_interval(fit: &Fit, x_coded: f64, repeats: &[f64]) -> Option<[f64; 2]> {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    let n = fit.y.len();
+    let p = fit.terms.len();
+    if n <= p {
+        return None;
+    }
+    let dof = (n - p) as f64;
+    let s2 = fit.residuals.iter().map(|r| r * r).sum::<f64>() / dof;
+    let x = [x_coded];
+    let f: Vec<f64> = fit.terms.iter().map(|t| t.value(&x)).collect();
+    let mut q = 0.0;
+    for (i, fi) in f.iter().enumerate() {
+        for (j, fj) in f.iter().enumerate() {
+            q += fi * fit.unscaled_covariance[i][j] * fj;
+        }
+    }
+    let var_measured = if repeats.len() > 1 {
+        let m = repeats.iter().sum::<f64>() / repeats.len() as f64;
+        repeats.iter().map(|a| (a - m).powi(2)).sum::<f64>()
+            / (repeats.len() - 1) as f64
+            / repeats.len() as f64
+    } else {
+        0.0
+    };
+    let slope = fit
+        .terms
+        .iter()
+        .zip(&fit.coefficients)
+        .map(|(t, c)| c * t.derivative(&x, 0))
+        .sum::<f64>();
+    if slope.is_nan() || slope.abs() <= 1e-12 {
+        return None;
+    }
+    let se = (s2 * q + var_measured).sqrt() / slope.abs();
+    let t = StudentsT::new(0.0, 1.0, dof).ok()?.inverse_cdf(0.975);
+    Some([x_coded - t * se, x_coded + t * se])
 }
 
 /// Funnel tests at the solution.
@@ -394,6 +441,7 @@ pub fn calibrate(
                 best.step,
                 sa.steps.len() - 1
             ),
+            interval_95: None,
         };
         if !sa.bracketed {
             runner.warn(format!(
@@ -436,6 +484,7 @@ pub fn calibrate(
                     coded_distance: Some(s.coded_distance),
                     attainable_deg: Some(s.attainable),
                     method: s.method,
+                    interval_95: None,
                 }
             }
             InverseOutcome::NoSolutionInRange(n) => {
@@ -453,9 +502,23 @@ pub fn calibrate(
                     coded_distance: None,
                     attainable_deg: Some(n.attainable),
                     method: "point of the factor box whose prediction is closest".into(),
+                    interval_95: None,
                 }
             }
         };
+        let mut solution = solution;
+        if k == 1 && solution.in_range {
+            solution.interval_95 = one_factor_interval(
+                &final_fit,
+                solution.coded[0],
+                &spec.measured.repeats_deg,
+            )
+            .and_then(|[lo, hi]| {
+                let lo = run_to_real(&factors, &[lo]).ok()?[0];
+                let hi = run_to_real(&factors, &[hi]).ok()?[0];
+                Some([lo.min(hi), lo.max(hi)])
+            });
+        }
         (solution, None)
     };
 

@@ -5,20 +5,16 @@ use crate::calibration::funnel_adapter::FunnelAngle;
 use crate::calibration::pipeline::{CalibrationReport, Progress, Stage, calibrate};
 use crate::calibration::report::write_report;
 use crate::calibration::spec::CalibrationSetup;
-use crate::scenario::funnel::FunnelSpec;
+use crate::scenario::repose::HeapTestSpec;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 
 /// Options shared by `calibrate` and `table1 --check`: the funnel scenario and the run cache.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ScenarioArgs {
-    /// Funnel test settings.
+    /// Heap test settings (a funnel or a cylinder file; lengths in particle diameters).
     #[arg(long, default_value = "calibration/funnel.json")]
     pub funnel: PathBuf,
-    /// Scale every funnel length by (particle radius / this radius, mm), so coarse particles see
-    /// the same funnel in particle diameters.
-    #[arg(long)]
-    pub scale_funnel_from_mm: Option<f64>,
     /// Accept heaps still moving at the funnel's time limit.
     #[arg(long)]
     pub allow_unsettled: bool,
@@ -33,18 +29,10 @@ pub struct ScenarioArgs {
 impl ScenarioArgs {
     /// The funnel scenario and the cache.
     pub fn load(&self) -> anyhow::Result<(FunnelAngle, RunCache)> {
-        if let Some(r) = self.scale_funnel_from_mm
-            && !(r.is_finite() && r > 0.0)
-        {
-            anyhow::bail!(
-                "--scale-funnel-from-mm is {r}; it must be a positive number of millimetres"
-            );
-        }
-        let spec = FunnelSpec::load(&self.funnel)?;
+        let spec = HeapTestSpec::load(&self.funnel)?;
         let scenario = FunnelAngle {
-            spec,
-            scale_from_radius_mm: self.scale_funnel_from_mm,
             require_settled: !self.allow_unsettled,
+            ..FunnelAngle::new(spec)
         };
         let cache = if self.no_cache {
             RunCache::disabled()

@@ -1,11 +1,21 @@
-//! `subsoil repose`: the virtual funnel angle-of-repose test for one soil layer.
+//! `subsoil repose`: a virtual angle-of-repose test (metered funnel or lifted cylinder) of one
+//! soil layer, over one or more seeds.
 
 use crate::io::vtk::{DataArray, write_mesh_vtp, write_points_vtp};
-use crate::scenario::funnel::repose_angle::{Heap, plot_profile};
-use crate::scenario::funnel::{FunnelSpec, run_funnel};
+use crate::scenario::repose::silhouette::{Heap, plot_profile};
+use crate::scenario::repose::{HeapTest, HeapTestResult, HeapTestSpec, TestKind, summarise};
 use crate::soil::SoilModel;
 use anyhow::Context;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+/// Which test, on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TestArg {
+    /// Metered pour through a funnel (calibration/funnel.json), the study's method.
+    Funnel,
+    /// Tube filled by a metered pour, then lifted (calibration/cylinder.json).
+    Cylinder,
+}
 
 #[derive(clap::Args, Debug)]
 pub struct ReposeArgs {
@@ -15,16 +25,28 @@ pub struct ReposeArgs {
     /// Layer to test (a layer name of the soil model).
     #[arg(long, default_value = "plough_layer")]
     layer: String,
+    /// Which test.
+    #[arg(long, value_enum, default_value_t = TestArg::Funnel)]
+    test: TestArg,
     /// Nominal particle radius, mm (default: the layer's).
     #[arg(long)]
     radius_mm: Option<f64>,
-    /// Seed of the radii and the initial fill.
+    /// First seed of the feed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Funnel test settings.
-    #[arg(long, default_value = "calibration/funnel.json")]
-    funnel: PathBuf,
-    /// Output folder (default: results/repose/<layer>).
+    /// Repeats with seeds seed, seed+1, …: mean, sd and 95 % interval of the angle.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// Test settings (default: calibration/funnel.json or calibration/cylinder.json).
+    #[arg(long)]
+    spec: Option<PathBuf>,
+    /// Override the feed rate of the settings file, particles/s.
+    #[arg(long)]
+    feed_rate: Option<f64>,
+    /// Override the funnel's orifice, particle diameters.
+    #[arg(long)]
+    orifice_diameters: Option<f64>,
+    /// Output folder (default: results/repose/<test>/<layer>).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print a JSON summary on stdout instead of text.
@@ -34,39 +56,152 @@ pub struct ReposeArgs {
 
 pub fn run(a: ReposeArgs) -> anyhow::Result<()> {
     let model = SoilModel::load(&a.material)?;
-    let spec = FunnelSpec::load(&a.funnel)?;
+    let (kind, default_spec) = match a.test {
+        TestArg::Funnel => (TestKind::Funnel, "calibration/funnel.json"),
+        TestArg::Cylinder => (TestKind::Cylinder, "calibration/cylinder.json"),
+    };
+    let spec_path = a.spec.clone().unwrap_or_else(|| default_spec.into());
+    let mut spec = HeapTestSpec::load(&spec_path)?;
+    if spec.test != kind {
+        anyhow::bail!(
+            "{} is a {} test but --test {} was asked for; pass a {} settings file with --spec",
+            spec_path.display(),
+            spec.test.as_str(),
+            kind.as_str(),
+            kind.as_str()
+        );
+    }
+    if let Some(rate) = a.feed_rate {
+        spec.feed.rate_per_s = rate;
+    }
+    if let (Some(o), Some(f)) = (a.orifice_diameters, spec.funnel.as_mut()) {
+        f.orifice_diameters = o;
+    }
+    spec.validate("command line")?;
     let layer = model.layer_index(&a.layer)?;
     if let Some(r) = a.radius_mm
         && !(r.is_finite() && r > 0.0)
     {
         anyhow::bail!("--radius-mm is {r}; it must be a positive number of millimetres");
     }
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("results/repose").join(&a.layer));
+    if a.seeds == 0 {
+        anyhow::bail!("--seeds is 0; run at least one seed");
+    }
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from("results/repose")
+            .join(kind.as_str())
+            .join(&a.layer)
+    });
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
 
-    let limit_ms = (spec.time_limit_s * 1e3).ceil() as u64;
-    let pb = super::progress_bar(limit_ms, "ms simulated");
-    pb.set_message(format!("funnel test of {}", a.layer));
-    let result = run_funnel(
-        &model,
-        layer,
-        &spec,
-        a.radius_mm.map(|r| r * 1e-3),
-        a.seed,
-        |t, ke| {
-            pb.set_position((t * 1e3) as u64);
-            pb.set_message(format!("KE/particle {ke:.2e} J"));
-        },
-    )
-    .with_context(|| format!("funnel test of layer {}", a.layer))?;
-    pb.finish_and_clear();
-    for w in &result.warnings {
-        eprintln!("warning: {w}");
+    let mut results = Vec::new();
+    for seed in a.seed..a.seed + a.seeds {
+        let test = HeapTest {
+            model: model.clone(),
+            layer,
+            spec: spec.clone(),
+            radius_m: a.radius_mm.map(|r| r * 1e-3),
+            seed,
+        };
+        let limit_ms = (spec.time_limit_s * 1e3).ceil() as u64;
+        let pb = super::progress_bar(limit_ms, "ms simulated");
+        let result = test
+            .run(|p| {
+                pb.set_position((p.time_s * 1e3) as u64);
+                pb.set_message(format!(
+                    "seed {seed} {:?}: {}/{} fed, KE {:.1e} mgd",
+                    p.phase, p.fed, p.total, p.kinetic_energy_ratio
+                ));
+            })
+            .with_context(|| format!("{} test of layer {}", kind.as_str(), a.layer))?;
+        pb.finish_and_clear();
+        for w in &result.warnings {
+            eprintln!("warning (seed {seed}): {w}");
+        }
+        let dir = if a.seeds > 1 {
+            out.join(format!("seed-{seed}"))
+        } else {
+            out.clone()
+        };
+        write_run(&dir, &spec, &result)?;
+        if !a.json {
+            println!("{}", one_line(&result));
+        }
+        results.push(result);
     }
+    let summary = summarise(&results);
+    let doc = serde_json::json!({
+        "test": kind.as_str(),
+        "layer": a.layer,
+        "spec": spec_path.display().to_string(),
+        "summary": summary,
+        "runs": results.iter().map(|r| serde_json::json!({
+            "seed": r.seed, "outcome": r.outcome, "angle_deg": r.angle_deg,
+            "spread_deg": r.spread_deg, "atan_height_over_foot_deg": r.atan_height_over_foot_deg,
+            "heap_height_diameters": r.heap_height_diameters,
+            "foot_radius_diameters": r.foot_radius_diameters,
+            "top_half_width_diameters": r.top_half_width_diameters,
+            "particles": r.particles, "particles_in_heap": r.particles_in_heap,
+            "particles_in_funnel": r.particles_in_funnel, "settled": r.settled,
+            "feed": r.feed, "sim_time_s": r.sim_time_s, "wall_s": r.wall_s,
+            "warnings": r.warnings,
+        })).collect::<Vec<_>>(),
+        "out": out.display().to_string(),
+    });
+    let summary_path = out.join("summary.json");
+    write_atomic(&summary_path, &(serde_json::to_string_pretty(&doc)? + "\n"))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        if results.len() > 1 {
+            println!(
+                "{} seeds: angle {:.1}° ± {:.1}° (sd), 95 % interval ± {:.1}°; atan(H/R) {:.1}°; outcomes {:?}",
+                summary.runs,
+                summary.mean_deg,
+                summary.sd_deg,
+                summary.ci95_half_width_deg,
+                summary.mean_atan_height_over_foot_deg,
+                summary.outcomes
+            );
+        }
+        println!("written to {}", out.display());
+    }
+    Ok(())
+}
 
+/// One run as one line of text.
+fn one_line(r: &HeapTestResult) -> String {
+    format!(
+        "{} seed {}: {} — angle {:.1}° ± {:.1}° (atan H/R {:.1}°), heap {:.1} d high, foot {:.1} d, \
+         {} of {} particles in the heap, {} in the {}; {}; {:.2} s simulated in {:.0} s",
+        r.layer,
+        r.seed,
+        r.outcome.as_str().to_uppercase(),
+        r.angle_deg,
+        r.spread_deg,
+        r.atan_height_over_foot_deg,
+        r.heap_height_diameters,
+        r.foot_radius_diameters,
+        r.particles_in_heap,
+        r.particles,
+        r.particles_in_funnel,
+        r.test.as_str(),
+        if r.settled { "at rest" } else { "NOT at rest" },
+        r.sim_time_s,
+        r.wall_s
+    )
+}
+
+/// Writes a file through a temporary name, so an interrupted run leaves no half-written file.
+fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+/// The run's files: `result.json`, `silhouette.png`, VTK of the particles and boundaries.
+fn write_run(dir: &Path, spec: &HeapTestSpec, result: &HeapTestResult) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let (heap_pos, heap_rad) = result.heap_particles();
     if spec.save_plot
         && let Some(r) = &result.repose
@@ -76,7 +211,7 @@ pub fn run(a: ReposeArgs) -> anyhow::Result<()> {
             radii: &heap_rad,
             plate_z: 0.0,
         };
-        plot_profile(&out.join("profile.png"), &heap, r)?;
+        plot_profile(&dir.join("silhouette.png"), &heap, r)?;
     }
     if spec.save_vtk {
         let speed: Vec<f64> = result
@@ -85,7 +220,7 @@ pub fn run(a: ReposeArgs) -> anyhow::Result<()> {
             .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
             .collect();
         write_points_vtp(
-            &out.join("heap.vtp"),
+            &dir.join("heap.vtp"),
             &result.positions,
             &[
                 DataArray::f64("radius_m", result.radii.clone()),
@@ -97,49 +232,16 @@ pub fn run(a: ReposeArgs) -> anyhow::Result<()> {
                 ),
             ],
         )?;
-        write_mesh_vtp(&out.join("funnel.vtp"), &result.shell, &[], &[])?;
-        write_mesh_vtp(&out.join("plate.vtp"), &result.plate, &[], &[])?;
+        write_mesh_vtp(
+            &dir.join(format!("{}.vtp", result.test.as_str())),
+            &result.shell,
+            &[],
+            &[],
+        )?;
+        write_mesh_vtp(&dir.join("plate.vtp"), &result.plate, &[], &[])?;
     }
-    let json_path = out.join("result.json");
-    std::fs::write(&json_path, serde_json::to_string_pretty(&result)? + "\n")
-        .with_context(|| format!("writing {}", json_path.display()))?;
-
-    if a.json {
-        let doc = serde_json::json!({
-            "layer": result.layer,
-            "angle_deg": result.angle_deg,
-            "spread_deg": result.spread_deg,
-            "particles": result.particles,
-            "particles_in_heap": result.particles_in_heap,
-            "particles_in_funnel": result.particles_in_funnel,
-            "settled": result.settled,
-            "clogged": result.clogged,
-            "sim_time_s": result.sim_time_s,
-            "wall_s": result.wall_s,
-            "warnings": result.warnings,
-            "out": out.display().to_string(),
-        });
-        println!("{}", serde_json::to_string_pretty(&doc)?);
-    } else {
-        println!(
-            "{}: angle of repose {:.1}° ± {:.1}°  ({} particles, {} in the heap, {} left in the funnel; {}{}; \
-             {:.2} s simulated in {:.0} s)",
-            result.layer,
-            result.angle_deg,
-            result.spread_deg,
-            result.particles,
-            result.particles_in_heap,
-            result.particles_in_funnel,
-            if result.settled {
-                "at rest"
-            } else {
-                "NOT at rest"
-            },
-            if result.clogged { ", CLOGGED" } else { "" },
-            result.sim_time_s,
-            result.wall_s
-        );
-        println!("written to {}", out.display());
-    }
-    Ok(())
+    write_atomic(
+        &dir.join("result.json"),
+        &(serde_json::to_string_pretty(result)? + "\n"),
+    )
 }

@@ -17,10 +17,17 @@ use std::path::PathBuf;
 
 /// The round trip calibrates this parameter.
 const CHECK_PARAMETER: &str = "soil_soil.surface_energy_j_m2";
-/// Its range, as multiples of the Table 1 value.
-const CHECK_RANGE: (f64, f64) = (0.3, 2.0);
-/// Levels of the one-factor design.
-const CHECK_LEVELS: usize = 5;
+/// Its range, as multiples of the Table 1 value (Table 1 is not a level: no design run repeats
+/// a "measured" one).
+const CHECK_RANGE: (f64, f64) = (0.5, 1.6);
+/// Levels of the one-factor design (quadratic model: 4 levels leave lack-of-fit degrees of
+/// freedom).
+const CHECK_LEVELS: usize = 4;
+/// Seeds of the "measured" runs start here, apart from the design's seeds 1, 2, …, so the
+/// measurement is independent of the design runs.
+const MEASURED_SEED_BASE: u64 = 101;
+/// Funnel tests at the solution.
+const VERIFICATION_SEEDS: usize = 3;
 /// The recovered value must be within this relative error.
 const CHECK_TOLERANCE: f64 = 0.10;
 
@@ -38,8 +45,8 @@ pub struct Table1Args {
     /// Nominal particle radius of the check's funnel tests, mm (default: the layers').
     #[arg(long)]
     radius_mm: Option<f64>,
-    /// Funnel tests per setting (the "measured" angle, each design level and the verification).
-    #[arg(long, default_value_t = 3)]
+    /// Funnel tests per setting (the "measured" angle and each design level).
+    #[arg(long, default_value_t = 5)]
     seeds: usize,
     /// Output folder of the check's calibration reports.
     #[arg(long, default_value = "results/calibration/table1_check")]
@@ -214,7 +221,7 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
         anyhow::bail!("--radius-mm is {r}; it must be a positive number of millimetres");
     }
     let (scenario, cache) = a.scenario.load()?;
-    let seeds: Vec<u64> = (1..=a.seeds as u64).collect();
+    let seeds: Vec<u64> = (MEASURED_SEED_BASE..MEASURED_SEED_BASE + a.seeds as u64).collect();
     let mut results = Vec::new();
     for (layer, l) in model.layers.iter().enumerate() {
         let mut at_table1 = model.clone();
@@ -247,7 +254,7 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
                 levels: CHECK_LEVELS,
             },
             seeds_per_run: a.seeds,
-            verification_seeds: a.seeds,
+            verification_seeds: VERIFICATION_SEEDS,
             seed: 1,
             // The same seeds as the "measured" runs: differences between levels then carry
             // less noise (common random numbers).
@@ -269,6 +276,8 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
             .copied()
             .unwrap_or(f64::NAN);
         let rel_error = (recovered - gamma).abs() / gamma;
+        let interval = report.solution.interval_95;
+        let covers = interval.is_some_and(|[lo, hi]| lo <= gamma && gamma <= hi);
         results.push(serde_json::json!({
             "layer": l.name,
             "simulated_angle_deg": simulated,
@@ -276,7 +285,9 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
             "recovered_surface_energy": recovered,
             "table1_surface_energy": gamma,
             "rel_error": rel_error,
-            "pass": rel_error <= CHECK_TOLERANCE && report.solution.in_range,
+            "interval_95": interval,
+            "interval_covers_table1": covers,
+            "pass": rel_error <= CHECK_TOLERANCE && report.solution.in_range && covers,
             "verification_angles_deg": report.verification.angles_deg,
             "verification_error_deg": report.verification.error_deg,
             "particle_radius_mm": report.particle_radius_mm,
@@ -301,16 +312,21 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
             a.seeds, CHECK_LEVELS, CHECK_RANGE.0, CHECK_RANGE.1
         );
         println!(
-            "{:<14} {:>10} {:>10} {:>10} {:>9} {:>22}  result",
-            "layer", "angle (°)", "Table 1", "recovered", "rel. err", "verification err (°)"
+            "{:<14} {:>10} {:>10} {:>10} {:>18} {:>9} {:>22}  result",
+            "layer", "angle (°)", "Table 1", "recovered", "95 % interval", "rel. err", "verification err (°)"
         );
         for r in &results {
+            let iv = &r["interval_95"];
             println!(
-                "{:<14} {:>10.2} {:>10.3} {:>10.3} {:>8.1}% {:>22.2}  {}",
+                "{:<14} {:>10.2} {:>10.3} {:>10.3} {:>18} {:>8.1}% {:>22.2}  {}",
                 r["layer"].as_str().unwrap_or(""),
                 r["simulated_angle_deg"].as_f64().unwrap_or(f64::NAN),
                 r["table1_surface_energy"].as_f64().unwrap_or(f64::NAN),
                 r["recovered_surface_energy"].as_f64().unwrap_or(f64::NAN),
+                match (iv[0].as_f64(), iv[1].as_f64()) {
+                    (Some(lo), Some(hi)) => format!("[{lo:.3}, {hi:.3}]"),
+                    _ => "–".into(),
+                },
                 100.0 * r["rel_error"].as_f64().unwrap_or(f64::NAN),
                 r["verification_error_deg"].as_f64().unwrap_or(f64::NAN),
                 if r["pass"] == true { "pass" } else { "FAIL" }
@@ -319,7 +335,8 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
     }
     if !all_pass {
         anyhow::bail!(
-            "the round trip did not recover Table 1's surface energy within {:.0} % for every layer",
+            "the round trip did not recover Table 1's surface energy within {:.0} % (with Table 1 inside \
+             the 95 % interval) for every layer",
             100.0 * CHECK_TOLERANCE
         );
     }

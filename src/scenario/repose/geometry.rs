@@ -1,17 +1,17 @@
-//! Funnel and plate of the virtual angle-of-repose test (SPEC §4), in SI units.
+//! Funnel, lifted tube and plate of the virtual angle-of-repose tests (SPEC §4), in SI units.
 //!
-//! Coordinates: the plate's top surface is `z = 0`, the funnel axis is the z axis. The funnel is a
-//! cone frustum (orifice at the bottom) with a vertical feed tube of the top diameter standing on its
-//! rim, both one steel shell: a single-layer triangle mesh open at both ends. Sphere–triangle contact
+//! Coordinates: the plate's top surface is `z = 0`, the funnel (or tube) axis is the z axis. The
+//! funnel is a cone frustum (orifice at the bottom), optionally with a vertical tube of the top
+//! diameter on its rim; the lifted cylinder is a tube standing on the plate. Each is one steel
+//! shell: a single-layer triangle mesh open at both ends. Sphere–triangle contact
 //! is by unsigned closest-point distance, so a single layer pushes from both sides and nothing passes
 //! through it (a particle moves ~10⁻⁴ of its radius per step, far from tunnelling).
 //!
-//! The plate is a steel [`PlaneWall`] at `z = 0` (infinite); its finite radius is applied by the
+//! The plate is a steel plane wall at `z = 0` (infinite); its finite radius is applied by the
 //! scenario, which removes particles whose centre has moved beyond it (they would fall off a real
 //! plate) — see `run.rs`.
 
 use crate::dem::mesh::{TriMesh, Vec3};
-use crate::dem::surface::PlaneWall;
 use std::f64::consts::PI;
 
 /// The test's solid boundaries, metres and radians.
@@ -108,46 +108,72 @@ impl FunnelGeometry {
             let z = self.rim_z() + self.tube_height * k as f64 / tube_rows as f64;
             rings.push((z, self.top_radius));
         }
-        let mut vertices = Vec::with_capacity(rings.len() * segments);
-        for &(z, r) in &rings {
-            for j in 0..segments {
-                let phi = 2.0 * PI * j as f64 / segments as f64;
-                vertices.push(Vec3::new(r * phi.cos(), r * phi.sin(), z));
-            }
-        }
-        let id = |ring: usize, j: usize| (ring * segments + j % segments) as u32;
-        let mut triangles = Vec::with_capacity(2 * (rings.len() - 1) * segments);
-        for i in 0..rings.len() - 1 {
-            for j in 0..segments {
-                // Counter-clockwise seen from outside the shell.
-                triangles.push([id(i, j), id(i, j + 1), id(i + 1, j + 1)]);
-                triangles.push([id(i, j), id(i + 1, j + 1), id(i + 1, j)]);
-            }
-        }
-        TriMesh::new(vertices, triangles)
+        rings_mesh(&rings, segments)
     }
+}
 
-    /// A disc of the plate's radius at `z = 0` (for pictures only; contact is with the plane wall).
-    pub fn plate_mesh(&self, segments: usize) -> TriMesh {
-        let segments = segments.max(8);
-        let mut vertices = vec![Vec3::zeros()];
+/// A disc of radius `radius` at `z = 0` (for pictures only; contact is with a plane wall).
+pub fn plate_disc(radius: f64, segments: usize) -> TriMesh {
+    let segments = segments.max(8);
+    let mut vertices = vec![Vec3::zeros()];
+    for j in 0..segments {
+        let phi = 2.0 * PI * j as f64 / segments as f64;
+        vertices.push(Vec3::new(radius * phi.cos(), radius * phi.sin(), 0.0));
+    }
+    let triangles = (0..segments as u32)
+        .map(|j| [0, 1 + j, 1 + (j + 1) % segments as u32])
+        .collect();
+    TriMesh::new(vertices, triangles)
+}
+
+/// An open surface of revolution through `rings` of (height, radius), `segments` facets around.
+/// Rings share vertices, so neighbouring facets share edges.
+fn rings_mesh(rings: &[(f64, f64)], segments: usize) -> TriMesh {
+    let mut vertices = Vec::with_capacity(rings.len() * segments);
+    for &(z, r) in rings {
         for j in 0..segments {
             let phi = 2.0 * PI * j as f64 / segments as f64;
-            vertices.push(Vec3::new(
-                self.plate_radius * phi.cos(),
-                self.plate_radius * phi.sin(),
-                0.0,
-            ));
+            vertices.push(Vec3::new(r * phi.cos(), r * phi.sin(), z));
         }
-        let triangles = (0..segments as u32)
-            .map(|j| [0, 1 + j, 1 + (j + 1) % segments as u32])
+    }
+    let id = |ring: usize, j: usize| (ring * segments + j % segments) as u32;
+    let mut triangles = Vec::with_capacity(2 * (rings.len() - 1) * segments);
+    for i in 0..rings.len() - 1 {
+        for j in 0..segments {
+            // Counter-clockwise seen from outside the shell.
+            triangles.push([id(i, j), id(i, j + 1), id(i + 1, j + 1)]);
+            triangles.push([id(i, j), id(i + 1, j + 1), id(i + 1, j)]);
+        }
+    }
+    TriMesh::new(vertices, triangles)
+}
+
+/// The lifted cylinder: a vertical steel tube standing on the plate, open at both ends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TubeGeometry {
+    /// Inner radius, m.
+    pub radius: f64,
+    /// Height, m.
+    pub height: f64,
+    /// Plate radius, m.
+    pub plate_radius: f64,
+}
+
+impl TubeGeometry {
+    /// The tube as one open triangle mesh from `z = 0` to its height, rows no taller than
+    /// `max_row` (m).
+    pub fn shell_mesh(&self, segments: usize, max_row: f64) -> TriMesh {
+        let segments = segments.max(8);
+        let rows = ((self.height / max_row.max(1e-4)).ceil() as usize).max(1);
+        let rings: Vec<(f64, f64)> = (0..=rows)
+            .map(|k| (self.height * k as f64 / rows as f64, self.radius))
             .collect();
-        TriMesh::new(vertices, triangles)
+        rings_mesh(&rings, segments)
     }
 
-    /// The plate's contact surface: a plane wall at `z = 0` facing up.
-    pub fn plate_wall(&self, material: usize) -> PlaneWall {
-        PlaneWall::new(Vec3::zeros(), Vec3::z(), material)
+    /// Whether a particle centre `p` is inside the tube whose bottom is at `bottom_z`.
+    pub fn is_inside(&self, p: &Vec3, bottom_z: f64) -> bool {
+        p.z >= bottom_z && p.z <= bottom_z + self.height && p.x.hypot(p.y) <= self.radius
     }
 }
 
@@ -195,6 +221,24 @@ mod tests {
         );
         let (lo, hi) = m.bounding_box();
         assert!((lo.z - 0.08).abs() < 1e-12 && (hi.z - g.top_z()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tube_is_open_at_both_ends_with_the_cylinder_area() {
+        let t = TubeGeometry {
+            radius: 0.08,
+            height: 0.3,
+            plate_radius: 0.5,
+        };
+        let m = t.shell_mesh(64, 0.02);
+        let topo = m.topology(1e-12);
+        assert_eq!(topo.boundary_edges, 2 * 64);
+        assert_eq!(topo.non_manifold_edges, 0);
+        let exact = 2.0 * PI * t.radius * t.height;
+        assert!((m.area() / exact - 0.99960).abs() < 2e-4, "{}", m.area() / exact);
+        assert!(t.is_inside(&Vec3::new(0.05, 0.0, 0.1), 0.0));
+        assert!(!t.is_inside(&Vec3::new(0.05, 0.0, 0.1), 0.2));
+        assert!(!t.is_inside(&Vec3::new(0.09, 0.0, 0.1), 0.0));
     }
 
     #[test]

@@ -20,17 +20,22 @@
 //!    hole in a thin slab is not the heap's edge; a stray clump further out is not the heap either).
 //!    The default 1.5 d means "more than one layer": a single layer of particles on the plate never
 //!    reaches it.
-//! 5. A least-squares line `h = a + b·ρ` through the flank's points with
-//!    `fit_from_fraction · R ≤ ρ ≤ fit_to_fraction · R` (default 20 %–80 % of that flank's radius);
-//!    the flank angle is `atan(−b)`.
-//! 6. The result is the mean over flanks, with the sample standard deviation, min and max.
+//! 5. A least-squares line `h = a + b·ρ` through the flank's points inside its radius with
+//!    `fit_from_fraction · H ≤ h ≤ fit_to_fraction · H` (default 20 %–80 % of the heap's *height*
+//!    H, not of its radius: on a steep cohesive heap a radius window lands on the flat top); the
+//!    flank angle is `atan(−b)`.
+//! 6. The result is the mean over flanks, with the sample standard deviation, min and max, and as
+//!    a cross-check `atan(H / R_foot)` with `R_foot` the mean flank radius.
+//! 7. The top's half-width: per flank, the outermost surface point at least
+//!    `(1 − mesa_top_fraction) · H` high; mean over flanks. A cone's top 20 % spans 20 % of its
+//!    foot radius; a flat-topped mesa's spans most of it (see `outcome.rs`).
 //!
 //! The surface-top convention puts every point about `r / cos θ` above the cone through the particle
 //! centres; a constant offset does not change the slope, so it does not bias the angle.
 //!
-//! A flat layer (no heap): if it is thicker than the edge height, every flank fits a nearly horizontal
-//! line and the angle comes out near 0°; if it is thinner, no bin rises above the edge height and the
-//! measurement is refused with an error.
+//! A flat layer (no heap) has no surface between 20 % and 80 % of its height (or, if thinner than
+//! the edge height, no heap edge at all): the measurement is refused with an error, and the outcome
+//! classification calls it `spread`.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -67,10 +72,16 @@ pub struct ReposeConfig {
     pub bin_width_diameters: f64,
     /// A bin belongs to the heap while its surface is more than this above the plate, in diameters.
     pub edge_height_diameters: f64,
-    /// Inner end of the fit range, as a fraction of the flank's radius.
+    /// Lower end of the fit range, as a fraction of the heap's height.
     pub fit_from_fraction: f64,
-    /// Outer end of the fit range, as a fraction of the flank's radius.
+    /// Upper end of the fit range, as a fraction of the heap's height.
     pub fit_to_fraction: f64,
+    /// The top band whose width tells a mesa from a cone, as a fraction of the heap's height.
+    pub mesa_top_fraction: f64,
+    /// A heap whose top band spans more than this fraction of its foot radius is a mesa.
+    pub mesa_width_fraction: f64,
+    /// A heap lower than this many diameters is spread, not a heap.
+    pub spread_height_diameters: f64,
     /// Fewest particles (on the plate) accepted for a measurement.
     pub min_particles: usize,
     /// Fewest surface points accepted for one flank's line fit.
@@ -87,6 +98,9 @@ impl Default for ReposeConfig {
             edge_height_diameters: 1.5,
             fit_from_fraction: 0.2,
             fit_to_fraction: 0.8,
+            mesa_top_fraction: 0.2,
+            mesa_width_fraction: 0.5,
+            spread_height_diameters: 4.0,
             min_particles: 50,
             min_points_per_fit: 4,
         }
@@ -119,6 +133,8 @@ impl ReposeConfig {
             ),
             ("bin_width_diameters", self.bin_width_diameters),
             ("edge_height_diameters", self.edge_height_diameters),
+            ("spread_height_diameters", self.spread_height_diameters),
+            ("mesa_width_fraction", self.mesa_width_fraction),
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return bad(
@@ -137,6 +153,12 @@ impl ReposeConfig {
                     "and fit_to_fraction are {} and {}; need 0 ≤ from < to ≤ 1",
                     self.fit_from_fraction, self.fit_to_fraction
                 ),
+            );
+        }
+        if !(self.mesa_top_fraction > 0.0 && self.mesa_top_fraction < 1.0) {
+            return bad(
+                "mesa_top_fraction",
+                format!("is {}; must lie in (0, 1)", self.mesa_top_fraction),
             );
         }
         if self.min_points_per_fit < 3 {
@@ -167,12 +189,14 @@ pub struct FlankFit {
     pub slope: f64,
     /// Height above the plate of the fitted line at the axis (ρ = 0), m.
     pub intercept_m: f64,
-    /// Radial distance where the fit range starts, m.
+    /// Radial distance of the innermost point fitted, m.
     pub fit_from_m: f64,
-    /// Radial distance where the fit range ends, m.
+    /// Radial distance of the outermost point fitted, m.
     pub fit_to_m: f64,
     /// Radius of the heap along this flank, m.
     pub radius_m: f64,
+    /// Outermost distance at which the surface is in the heap's top band, m.
+    pub top_half_width_m: f64,
 }
 
 /// Angle of repose of a heap and how it was measured.
@@ -190,8 +214,12 @@ pub struct ReposeAngle {
     pub flanks: Vec<FlankFit>,
     /// Top of the highest particle above the plate, m.
     pub heap_height_m: f64,
-    /// Mean of the flank radii, m.
+    /// Mean of the flank radii (the foot radius), m.
     pub heap_radius_m: f64,
+    /// Cross-check: `atan(heap height / foot radius)`, degrees.
+    pub atan_height_over_foot_deg: f64,
+    /// Mean over flanks of the top band's half-width, m.
+    pub top_half_width_m: f64,
     /// Heap axis (x, y), m.
     pub axis_xy_m: [f64; 2],
     /// Particle diameter used for the slab, bins and edge (twice the median radius), m.
@@ -318,32 +346,51 @@ fn validate_heap(heap: &Heap) -> Result<()> {
     Ok(())
 }
 
-/// Measures the angle of repose of `heap` (see the module docs for the method).
-///
-/// Errors when the input arrays are inconsistent, when fewer than `config.min_particles` particles lie
-/// on the plate, when a flank has no bin above the edge height (no heap), or when a flank has fewer than
-/// `config.min_points_per_fit` surface points in its fit range.
-pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle> {
+/// The heap's silhouettes before any line fit: what the outcome classification and the angle
+/// both read.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HeapShape {
+    /// Particles on the plate.
+    pub n_particles: usize,
+    /// Twice the median radius, m.
+    pub particle_diameter_m: f64,
+    /// Heap axis (x, y), m.
+    pub axis_xy_m: [f64; 2],
+    /// Top of the highest particle above the plate, m.
+    pub heap_height_m: f64,
+    /// Mean flank radius (the foot), m; 0 when no flank rises above the edge height.
+    pub foot_radius_m: f64,
+    /// Mean over flanks of the outermost distance at which the surface is in the top band, m.
+    pub top_half_width_m: f64,
+}
+
+/// One flank's silhouette.
+struct Flank {
+    azimuth_deg: f64,
+    surface: FlankSurface,
+    radius: Option<f64>,
+    top_half_width: f64,
+}
+
+/// Silhouettes of every flank (steps 1–4 and 7 of the module docs).
+fn silhouettes(heap: &Heap, config: &ReposeConfig) -> Result<(HeapShape, Vec<Flank>)> {
     config.validate()?;
     validate_heap(heap)?;
-    let input = |message: String| Error::Input {
-        file: SOURCE.into(),
-        message,
-    };
-
     let on_plate: Vec<usize> = (0..heap.positions.len())
         .filter(|&i| heap.positions[i][2] >= heap.plate_z)
         .collect();
     let n = on_plate.len();
     if n < config.min_particles {
-        return Err(input(format!(
-            "only {n} particles on the plate (of {} given); need at least {} — generate more particles \
-             (SPEC §4 asks for a heap at least 10 diameters high)",
-            heap.positions.len(),
-            config.min_particles
-        )));
+        return Err(Error::Input {
+            file: SOURCE.into(),
+            message: format!(
+                "only {n} particles on the plate (of {} given); need at least {} — generate more \
+                 particles (a heap at least 10 diameters high)",
+                heap.positions.len(),
+                config.min_particles
+            ),
+        });
     }
-
     let mut radii: Vec<f64> = on_plate.iter().map(|&i| heap.radii[i]).collect();
     radii.sort_by(f64::total_cmp);
     let median_radius = if n % 2 == 1 {
@@ -362,7 +409,6 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
         top.iter().map(|&i| heap.positions[i][0]).sum::<f64>() / n_top as f64,
         top.iter().map(|&i| heap.positions[i][1]).sum::<f64>() / n_top as f64,
     ];
-
     let heap_height = on_plate
         .iter()
         .map(|&i| heap.positions[i][2] + heap.radii[i] - heap.plate_z)
@@ -370,18 +416,73 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
     let half_thickness = config.slab_half_thickness_diameters * diameter;
     let bin_width = config.bin_width_diameters * diameter;
     let edge_height = config.edge_height_diameters * diameter;
+    let top_band = (1.0 - config.mesa_top_fraction) * heap_height;
 
+    let flanks: Vec<Flank> = (0..config.n_azimuths)
+        .map(|k| {
+            let azimuth_deg = 360.0 * k as f64 / config.n_azimuths as f64;
+            let surface = flank_surface(
+                heap,
+                axis,
+                azimuth_deg.to_radians(),
+                half_thickness,
+                bin_width,
+            );
+            let radius = flank_radius(&surface, bin_width, edge_height);
+            let top_half_width = flank_points(&surface, bin_width)
+                .into_iter()
+                .filter(|&(rho, h)| radius.is_some_and(|r| rho <= r) && h >= top_band)
+                .map(|(rho, _)| rho + 0.5 * bin_width)
+                .fold(0.0, f64::max);
+            Flank {
+                azimuth_deg,
+                surface,
+                radius,
+                top_half_width,
+            }
+        })
+        .collect();
+    let m = flanks.len() as f64;
+    let shape = HeapShape {
+        n_particles: n,
+        particle_diameter_m: diameter,
+        axis_xy_m: axis,
+        heap_height_m: heap_height,
+        foot_radius_m: flanks.iter().map(|f| f.radius.unwrap_or(0.0)).sum::<f64>() / m,
+        top_half_width_m: flanks.iter().map(|f| f.top_half_width).sum::<f64>() / m,
+    };
+    Ok((shape, flanks))
+}
+
+/// The heap's height, foot radius and top width (no line fits; never fails on a flat or
+/// flat-topped heap, only on too few particles or bad input).
+pub fn heap_shape(heap: &Heap, config: &ReposeConfig) -> Result<HeapShape> {
+    silhouettes(heap, config).map(|(shape, _)| shape)
+}
+
+/// Measures the angle of repose of `heap` (see the module docs for the method).
+///
+/// Errors when the input arrays are inconsistent, when fewer than `config.min_particles` particles lie
+/// on the plate, when a flank has no bin above the edge height (no heap), or when a flank has fewer than
+/// `config.min_points_per_fit` surface points in its fit range.
+pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle> {
+    let (shape, silhouettes) = silhouettes(heap, config)?;
+    let input = |message: String| Error::Input {
+        file: SOURCE.into(),
+        message,
+    };
+    let n = shape.n_particles;
+    let diameter = shape.particle_diameter_m;
+    let heap_height = shape.heap_height_m;
+    let bin_width = config.bin_width_diameters * diameter;
+    let (h_from, h_to) = (
+        config.fit_from_fraction * heap_height,
+        config.fit_to_fraction * heap_height,
+    );
     let mut flanks = Vec::with_capacity(config.n_azimuths);
-    for k in 0..config.n_azimuths {
-        let azimuth_deg = 360.0 * k as f64 / config.n_azimuths as f64;
-        let surface = flank_surface(
-            heap,
-            axis,
-            azimuth_deg.to_radians(),
-            half_thickness,
-            bin_width,
-        );
-        let radius = flank_radius(&surface, bin_width, edge_height).ok_or_else(|| {
+    for f in &silhouettes {
+        let azimuth_deg = f.azimuth_deg;
+        let radius = f.radius.ok_or_else(|| {
             input(format!(
                 "no heap along azimuth {azimuth_deg:.0}°: no surface bin near the axis rises more than \
                  {:.1} diameters above the plate (heap height {:.1} diameters, {n} particles) — \
@@ -390,22 +491,18 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
                 heap_height / diameter
             ))
         })?;
-        let (fit_from, fit_to) = (
-            config.fit_from_fraction * radius,
-            config.fit_to_fraction * radius,
-        );
-        let points: Vec<(f64, f64)> = flank_points(&surface, bin_width)
+        let points: Vec<(f64, f64)> = flank_points(&f.surface, bin_width)
             .into_iter()
-            .filter(|&(rho, _)| rho >= fit_from && rho <= fit_to)
+            .filter(|&(rho, h)| rho <= radius && h >= h_from && h <= h_to)
             .collect();
         if points.len() < config.min_points_per_fit {
             return Err(input(format!(
                 "flank at azimuth {azimuth_deg:.0}° has only {} surface point(s) between {:.1} and {:.1} mm \
-                 (heap radius {:.1} mm = {:.1} diameters, height {:.1} diameters, {n} particles); need at \
-                 least {} — generate more particles (SPEC §4: heap ≥ 10 diameters high)",
+                 high (heap radius {:.1} mm = {:.1} diameters, height {:.1} diameters, {n} particles); need \
+                 at least {} — a steep-walled (mesa) or small heap has no flank to fit",
                 points.len(),
-                fit_from * 1e3,
-                fit_to * 1e3,
+                h_from * 1e3,
+                h_to * 1e3,
                 radius * 1e3,
                 radius / diameter,
                 heap_height / diameter,
@@ -420,9 +517,10 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
             n_points: points.len(),
             slope,
             intercept_m: intercept,
-            fit_from_m: fit_from,
-            fit_to_m: fit_to,
+            fit_from_m: points.iter().map(|p| p.0).fold(f64::INFINITY, f64::min),
+            fit_to_m: points.iter().map(|p| p.0).fold(0.0, f64::max),
             radius_m: radius,
+            top_half_width_m: f.top_half_width,
         });
     }
 
@@ -449,12 +547,14 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
             .iter()
             .map(|f| f.angle_deg)
             .fold(f64::NEG_INFINITY, f64::max),
-        heap_radius_m: flanks.iter().map(|f| f.radius_m).sum::<f64>() / m,
+        heap_radius_m: shape.foot_radius_m,
+        atan_height_over_foot_deg: (heap_height / shape.foot_radius_m).atan().to_degrees(),
+        top_half_width_m: shape.top_half_width_m,
         flanks,
         heap_height_m: heap_height,
-        axis_xy_m: axis,
+        axis_xy_m: shape.axis_xy_m,
         particle_diameter_m: diameter,
-        slab_half_thickness_m: half_thickness,
+        slab_half_thickness_m: config.slab_half_thickness_diameters * diameter,
         bin_width_m: bin_width,
         n_particles: n,
     })
@@ -736,7 +836,7 @@ mod tests {
         assert!(
             message.contains("surface point(s)")
                 && message.contains("need at least 4")
-                && message.contains("more particles"),
+                && message.contains("small heap has no flank"),
             "{message}"
         );
     }
@@ -759,29 +859,15 @@ mod tests {
         (positions, radii)
     }
 
-    /// Documented behaviour: a layer thicker than the edge height measures as (nearly) 0°.
+    /// Documented behaviour: a flat layer thicker than the edge height has no surface between 20 %
+    /// and 80 % of its height, so no flank to fit: an error, not a 0° angle.
     #[test]
-    fn flat_layer_of_three_layers_measures_near_zero() {
+    fn flat_layer_of_three_layers_has_no_flank() {
         let (positions, radii) = flat_layer(3);
-        let heap = Heap {
-            positions: &positions,
-            radii: &radii,
-            plate_z: 0.0,
-        };
-        let r = angle_of_repose(&heap, &ReposeConfig::default()).map_err(|e| e.to_string());
-        let r = r.unwrap_or_else(|e| panic!("{e}"));
-        assert!(
-            r.angle_deg.abs() < 2.0 && r.max_angle_deg.abs() < 4.0,
-            "{r:#?}"
-        );
-        assert!(
-            r.flanks
-                .iter()
-                .all(|f| f.angle_deg.is_finite() && f.r_squared.is_finite())
-        );
+        let message = error_message(&positions, &radii);
+        assert!(message.contains("surface point(s)"), "{message}");
     }
 
-    /// Documented behaviour: a single layer never rises above the edge height, so there is no heap.
     #[test]
     fn single_flat_layer_is_no_heap_error() {
         let (positions, radii) = flat_layer(1);

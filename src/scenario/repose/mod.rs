@@ -1,0 +1,22 @@
+//! Virtual angle-of-repose tests for cohesive soil (SPEC §4): a metered pour through a funnel
+//! (`test: funnel`, the study's method) or into a tube that is then lifted (`test: cylinder`), the
+//! angle read from the heap's silhouette over its height, and the outcome classified.
+//!
+//! - `spec`: the settings file (lengths in particle diameters).
+//! - `geometry`: funnel, tube and plate in SI units.
+//! - `run`: the run itself (feed, lift, rest, measurement).
+//! - `silhouette`: the heap's silhouettes and the flank fits.
+//! - `outcome`: cone / mesa / clogged / spread.
+//! - `seeds`: repeats over seeds → mean, sd, 95 % interval.
+
+pub mod geometry;
+pub mod outcome;
+pub mod run;
+pub mod seeds;
+pub mod silhouette;
+pub mod spec;
+
+pub use outcome::Outcome;
+pub use run::{HeapTest, HeapTestResult, Phase, Progress};
+pub use seeds::{SeedSummary, summarise};
+pub use spec::{HeapTestSpec, TestKind};

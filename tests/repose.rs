@@ -1,0 +1,232 @@
+//! The virtual heap tests (SPEC §4) at coarse scale: a metered pour gives a cone whose angle rises
+//! with surface energy, static friction and rolling friction; the lifted cylinder gives a heap; bad
+//! input is a clear error.
+//!
+//! Small setup: Table 1's 4 mm particles, 500 of them, the funnel of `calibration/funnel.json`, a
+//! feed of 1000 particles/s. One run takes a few seconds in release mode. (Coarser particles are
+//! less cohesive relative to their weight: at 8 mm, 500 Table 1 particles spread instead of
+//! building a cone.)
+
+use std::path::Path;
+use subsoil::scenario::repose::{HeapTest, HeapTestResult, HeapTestSpec, Outcome};
+use subsoil::soil::SoilModel;
+
+const RADIUS: f64 = 0.004;
+const SEED: u64 = 3;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn table1() -> SoilModel {
+    SoilModel::load(&root().join("calibration/table1.json")).unwrap()
+}
+
+fn small(file: &str) -> HeapTestSpec {
+    let mut s = HeapTestSpec::load(&root().join("calibration").join(file)).unwrap();
+    s.particles = Some(500);
+    s.time_limit_s = 4.0;
+    s.save_plot = false;
+    s.save_vtk = false;
+    s
+}
+
+fn run_with(model: &SoilModel, spec: &HeapTestSpec, seed: u64) -> HeapTestResult {
+    let r = HeapTest {
+        model: model.clone(),
+        layer: 0,
+        spec: spec.clone(),
+        radius_m: Some(RADIUS),
+        seed,
+    }
+    .run(|_| {})
+    .unwrap();
+    eprintln!(
+        "{} seed {seed}: {} {:.1}° (atan H/R {:.1}°), H {:.1} d, {} in heap, {:.2} s sim, {:.1} s wall",
+        r.test.as_str(),
+        r.outcome,
+        r.angle_deg,
+        r.atan_height_over_foot_deg,
+        r.heap_height_diameters,
+        r.particles_in_heap,
+        r.sim_time_s,
+        r.wall_s
+    );
+    r
+}
+
+/// Mean angle over two seeds with the plough layer's `field` set to `value`.
+fn angle_at(field: &str, value: f64) -> f64 {
+    let mut m = table1();
+    m.set_parameter(0, field, value).unwrap();
+    let spec = small("funnel.json");
+    let a: Vec<f64> = (SEED..SEED + 2)
+        .map(|seed| {
+            let r = run_with(&m, &spec, seed);
+            assert!(r.settled, "{field} = {value}: {:?}", r.warnings);
+            assert_eq!(r.outcome, Outcome::Cone, "{field} = {value}: {:?}", r.warnings);
+            r.angle_deg
+        })
+        .collect();
+    eprintln!("{field} = {value}: {a:?}");
+    a.iter().sum::<f64>() / a.len() as f64
+}
+
+#[test]
+fn metered_pour_of_table1_soil_builds_a_cone_and_accounts_for_every_particle() {
+    let r = run_with(&table1(), &small("funnel.json"), SEED);
+    assert!(r.settled, "{:?}", r.warnings);
+    assert_eq!(r.outcome, Outcome::Cone, "{:?}", r.warnings);
+    assert_eq!(r.feed.fed, 500);
+    assert_eq!(r.particles_in_funnel, 0);
+    assert!(r.fell_off_plate <= 5, "{}", r.fell_off_plate);
+    assert_eq!(
+        r.particles_in_heap + r.particles_in_funnel + r.fell_off_plate,
+        500
+    );
+    let rep = r.repose.as_ref().unwrap();
+    assert_eq!(rep.flanks.len(), 8);
+    assert!(r.angle_deg > 20.0 && r.angle_deg < 80.0, "{}", r.angle_deg);
+    // The fit band is 20–80 % of the height: every fitted flank's points lie inside the heap.
+    assert!(rep.flanks.iter().all(|f| f.fit_to_m <= f.radius_m + 1e-12));
+    // Feeding 500 at 1000/s ends near 0.5 s.
+    assert!((r.feed.end_s - 0.5).abs() < 0.02, "{}", r.feed.end_s);
+    let json = serde_json::to_value(&r).unwrap();
+    assert_eq!(json["outcome"], "cone");
+}
+
+#[test]
+fn angle_rises_with_surface_energy() {
+    let (lo, hi) = (
+        angle_at("soil_soil.surface_energy_j_m2", 1.5),
+        angle_at("soil_soil.surface_energy_j_m2", 6.0),
+    );
+    assert!(hi > lo + 3.0, "γ 1.5 → {lo:.1}°, γ 6 → {hi:.1}°");
+}
+
+#[test]
+fn angle_rises_with_static_friction() {
+    let (lo, hi) = (
+        angle_at("soil_soil.static_friction", 0.1),
+        angle_at("soil_soil.static_friction", 0.9),
+    );
+    assert!(hi > lo + 3.0, "μ 0.1 → {lo:.1}°, μ 0.9 → {hi:.1}°");
+}
+
+#[test]
+fn angle_rises_with_rolling_friction() {
+    let (lo, hi) = (
+        angle_at("soil_soil.rolling_friction", 0.0),
+        angle_at("soil_soil.rolling_friction", 0.4),
+    );
+    assert!(hi > lo + 3.0, "μr 0 → {lo:.1}°, μr 0.4 → {hi:.1}°");
+}
+
+#[test]
+fn lifted_cylinder_leaves_a_heap_on_the_plate() {
+    let mut spec = small("cylinder.json");
+    spec.particles = None;
+    if let Some(c) = spec.cylinder.as_mut() {
+        c.inner_diameters = 8.0;
+        c.fill_height_diameters = 8.0;
+    }
+    let r = run_with(&table1(), &spec, SEED);
+    assert!(r.settled, "{:?}", r.warnings);
+    assert_eq!(r.particles_in_funnel, 0, "the tube was lifted clear");
+    assert!(
+        matches!(r.outcome, Outcome::Cone | Outcome::Mesa),
+        "{:?}",
+        r.outcome
+    );
+    // The column slumps: the heap is wider than the tube.
+    assert!(r.foot_radius_diameters > 4.0, "{}", r.foot_radius_diameters);
+}
+
+#[test]
+fn unknown_layer_is_refused_with_the_known_names() {
+    let e = table1().layer_index("topsoil").unwrap_err().to_string();
+    assert!(e.contains("topsoil") && e.contains("plough_pan"), "{e}");
+    let e = HeapTest {
+        model: table1(),
+        layer: 5,
+        spec: small("funnel.json"),
+        radius_m: None,
+        seed: SEED,
+    }
+    .run(|_| {})
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("layer index 5"), "{e}");
+}
+
+#[test]
+fn bad_settings_are_refused_naming_the_field() {
+    let check = |spec: HeapTestSpec, field: &str| {
+        let e = spec.validate("test").unwrap_err().to_string();
+        assert!(e.contains(field), "{field}: {e}");
+    };
+    let mut s = small("funnel.json");
+    s.funnel.as_mut().unwrap().orifice_diameters = 2.5;
+    check(s, "orifice_diameters");
+    let mut s = small("funnel.json");
+    s.feed.rate_per_s = 0.0;
+    check(s, "feed.rate_per_s");
+    let mut s = small("funnel.json");
+    s.funnel = None;
+    check(s, "funnel");
+    let mut s = small("cylinder.json");
+    s.cylinder.as_mut().unwrap().lift_speed_mm_s = -1.0;
+    check(s, "lift_speed_mm_s");
+    let mut s = small("funnel.json");
+    s.plate_diameters = 10.0;
+    check(s, "plate_diameters");
+    let e = HeapTest {
+        model: table1(),
+        layer: 0,
+        spec: small("funnel.json"),
+        radius_m: Some(-0.004),
+        seed: SEED,
+    }
+    .run(|_| {})
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("radius_mm"), "{e}");
+}
+
+#[test]
+fn a_feed_the_orifice_cannot_pass_is_reported_and_still_classified() {
+    let mut s = small("funnel.json");
+    s.funnel.as_mut().unwrap().orifice_diameters = 3.0;
+    s.feed.rate_per_s = 20_000.0;
+    s.time_limit_s = 1.5;
+    let r = run_with(&table1(), &s, SEED);
+    assert!(
+        r.warnings
+            .iter()
+            .any(|w| w.contains("FEED UNFINISHED") || w.contains("fell behind")
+                || w.contains("CLOGGED") || w.contains("NOT SETTLED")),
+        "{:?}",
+        r.warnings
+    );
+    assert!(r.particles_in_funnel > 0);
+}
+
+#[test]
+fn settings_files_parse_and_reject_unknown_fields() {
+    for f in ["funnel.json", "cylinder.json"] {
+        HeapTestSpec::load(&root().join("calibration").join(f)).unwrap();
+    }
+    let dir = std::env::temp_dir().join(format!("subsoil_repose_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(root().join("calibration/funnel.json"))
+        .unwrap()
+        .replace("\"plate_diameters\"", "\"plate_diametres\"");
+    let path = dir.join("bad.json");
+    std::fs::write(&path, text).unwrap();
+    let e = HeapTestSpec::load(&path).unwrap_err().to_string();
+    assert!(e.contains("plate_diametres"), "{e}");
+    let e = HeapTestSpec::load(&dir.join("missing.json"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing.json"), "{e}");
+}
