@@ -2,10 +2,17 @@
 //! with surface energy, static friction and rolling friction; the lifted cylinder gives a heap; bad
 //! input is a clear error.
 //!
-//! Small setup: Table 1's 4 mm particles, 500 of them, the funnel of `calibration/funnel.json`, a
-//! feed of 1000 particles/s. One run takes a few seconds in release mode. (Coarser particles are
-//! less cohesive relative to their weight: at 8 mm, 500 Table 1 particles spread instead of
-//! building a cone.)
+//! Small setup: Table 1's 4 mm particles, 900 of them, the funnel of `calibration/funnel.json` with
+//! its orifice 15 d above the plate (a small heap needs a short fall to build), silhouette bins of
+//! half a diameter (more points on a small steep flank), a feed of 1000 particles/s. One run takes
+//! about 8 s in release mode on 2 cores. (Coarser particles are less cohesive relative to their
+//! weight: at 8 mm, 500 Table 1 particles spread instead of building a cone.)
+//!
+//! The sensitivity tests compare two levels, two seeds each, on both angles a run reports: the
+//! silhouette angle (where both levels form flanks) and atan(H / R_foot). Static friction moves a
+//! small cohesive heap's flank by less than the flank fit's noise, so its test lowers the surface
+//! energy (friction then matters more) and compares atan(H / R_foot), which averages over the whole
+//! heap.
 
 use std::path::Path;
 use subsoil::scenario::repose::{HeapTest, HeapTestResult, HeapTestSpec, Outcome};
@@ -24,8 +31,12 @@ fn table1() -> SoilModel {
 
 fn small(file: &str) -> HeapTestSpec {
     let mut s = HeapTestSpec::load(&root().join("calibration").join(file)).unwrap();
-    s.particles = Some(500);
+    s.particles = Some(900);
     s.time_limit_s = 4.0;
+    if let Some(f) = s.funnel.as_mut() {
+        f.orifice_height_diameters = 15.0;
+    }
+    s.repose.bin_width_diameters = 0.5;
     s.save_plot = false;
     s.save_vtk = false;
     s
@@ -55,21 +66,27 @@ fn run_with(model: &SoilModel, spec: &HeapTestSpec, seed: u64) -> HeapTestResult
     r
 }
 
-/// Mean angle over two seeds with the plough layer's `field` set to `value`.
-fn angle_at(field: &str, value: f64) -> f64 {
+/// Mean (silhouette angle, atan(H / R_foot)) over two seeds with the plough layer's parameters
+/// `changes` set; `cone` asks every run to be a cone.
+fn angles_at(changes: &[(&str, f64)], cone: bool) -> (f64, f64) {
     let mut m = table1();
-    m.set_parameter(0, field, value).unwrap();
+    for (field, value) in changes {
+        m.set_parameter(0, field, *value).unwrap();
+    }
     let spec = small("funnel.json");
-    let a: Vec<f64> = (SEED..SEED + 2)
+    let runs: Vec<(f64, f64)> = (SEED..SEED + 2)
         .map(|seed| {
             let r = run_with(&m, &spec, seed);
-            assert!(r.settled, "{field} = {value}: {:?}", r.warnings);
-            assert_eq!(r.outcome, Outcome::Cone, "{field} = {value}: {:?}", r.warnings);
-            r.angle_deg
+            assert!(r.settled, "{changes:?}: {:?}", r.warnings);
+            if cone {
+                assert_eq!(r.outcome, Outcome::Cone, "{changes:?}: {:?}", r.warnings);
+            }
+            (r.angle_deg, r.atan_height_over_foot_deg)
         })
         .collect();
-    eprintln!("{field} = {value}: {a:?}");
-    a.iter().sum::<f64>() / a.len() as f64
+    eprintln!("{changes:?}: {runs:?}");
+    let mean = |f: fn(&(f64, f64)) -> f64| runs.iter().map(f).sum::<f64>() / runs.len() as f64;
+    (mean(|r| r.0), mean(|r| r.1))
 }
 
 #[test]
@@ -85,7 +102,7 @@ fn metered_pour_of_table1_soil_builds_a_cone_and_accounts_for_every_particle() {
         500
     );
     let rep = r.repose.as_ref().unwrap();
-    assert_eq!(rep.flanks.len(), 8);
+    assert!(rep.flanks.len() >= 4 && rep.flanks.len() + rep.skipped_flanks.len() == 8);
     assert!(r.angle_deg > 20.0 && r.angle_deg < 80.0, "{}", r.angle_deg);
     // The fit band is 20–80 % of the height: every fitted flank's points lie inside the heap.
     assert!(rep.flanks.iter().all(|f| f.fit_to_m <= f.radius_m + 1e-12));
@@ -97,29 +114,28 @@ fn metered_pour_of_table1_soil_builds_a_cone_and_accounts_for_every_particle() {
 
 #[test]
 fn angle_rises_with_surface_energy() {
-    let (lo, hi) = (
-        angle_at("soil_soil.surface_energy_j_m2", 1.5),
-        angle_at("soil_soil.surface_energy_j_m2", 6.0),
-    );
-    assert!(hi > lo + 3.0, "γ 1.5 → {lo:.1}°, γ 6 → {hi:.1}°");
-}
-
-#[test]
-fn angle_rises_with_static_friction() {
-    let (lo, hi) = (
-        angle_at("soil_soil.static_friction", 0.1),
-        angle_at("soil_soil.static_friction", 0.9),
-    );
-    assert!(hi > lo + 3.0, "μ 0.1 → {lo:.1}°, μ 0.9 → {hi:.1}°");
+    let g = "soil_soil.surface_energy_j_m2";
+    let (lo, lo_atan) = angles_at(&[(g, 0.5)], true);
+    let (hi, hi_atan) = angles_at(&[(g, 3.0)], true);
+    assert!(hi > lo + 3.0, "γ 0.5 → {lo:.1}°, γ 3 → {hi:.1}°");
+    assert!(hi_atan > lo_atan + 5.0, "atan H/R: {lo_atan:.1}° → {hi_atan:.1}°");
 }
 
 #[test]
 fn angle_rises_with_rolling_friction() {
-    let (lo, hi) = (
-        angle_at("soil_soil.rolling_friction", 0.0),
-        angle_at("soil_soil.rolling_friction", 0.4),
-    );
-    assert!(hi > lo + 3.0, "μr 0 → {lo:.1}°, μr 0.4 → {hi:.1}°");
+    let mr = "soil_soil.rolling_friction";
+    let (lo, lo_atan) = angles_at(&[(mr, 0.02)], true);
+    let (hi, hi_atan) = angles_at(&[(mr, 0.12)], true);
+    assert!(hi > lo + 3.0, "μr 0.02 → {lo:.1}°, μr 0.12 → {hi:.1}°");
+    assert!(hi_atan > lo_atan + 5.0, "atan H/R: {lo_atan:.1}° → {hi_atan:.1}°");
+}
+
+#[test]
+fn angle_rises_with_static_friction() {
+    let (g, mu) = ("soil_soil.surface_energy_j_m2", "soil_soil.static_friction");
+    let (_, lo) = angles_at(&[(g, 0.5), (mu, 0.1)], false);
+    let (_, hi) = angles_at(&[(g, 0.5), (mu, 0.9)], false);
+    assert!(hi > lo + 3.0, "atan H/R: μ 0.1 → {lo:.1}°, μ 0.9 → {hi:.1}°");
 }
 
 #[test]

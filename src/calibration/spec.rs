@@ -40,6 +40,27 @@ impl MeasuredAngle {
     }
 }
 
+/// What was measured: which virtual test gives the response the factors are calibrated to.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Response {
+    /// Angle of repose from the metered-pour funnel, degrees (the study's test).
+    #[default]
+    FunnelAngle,
+    /// Angle of repose from the lifted cylinder, degrees.
+    CylinderAngle,
+}
+
+impl Response {
+    /// The name as written in files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Response::FunnelAngle => "funnel_angle",
+            Response::CylinderAngle => "cylinder_angle",
+        }
+    }
+}
+
 /// A factor as written: a parameter name of [`PARAMETERS`] and its range in file units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -179,8 +200,16 @@ pub struct CalibrationSpec {
     pub soil_model: PathBuf,
     /// Layer of the soil model to calibrate.
     pub layer: String,
+    /// The test whose response was measured (default: the funnel angle).
+    #[serde(default)]
+    pub response: Response,
     /// The measured angle of repose.
     pub measured: MeasuredAngle,
+    /// One response fixes one factor: more factors than responses have a surface of solutions,
+    /// and the calibration refuses them unless this is set (the study's way: the solution nearest
+    /// the design centre or the prior, reported as one point of that surface).
+    #[serde(default)]
+    pub accept_unidentifiable: bool,
     /// Factors varied by the design (names from [`PARAMETERS`]).
     pub factors: Vec<FactorSpec>,
     /// Parameters set before the design runs (names from [`PARAMETERS`]), overriding the model.
@@ -275,8 +304,39 @@ impl CalibrationSpec {
         for (i, a) in m.repeats_deg.iter().enumerate() {
             check_angle(source, &format!("measured.repeats_deg[{i}]"), *a)?;
         }
+        if !m.placeholder && m.repeats_deg.len() < 2 {
+            return Err(field(
+                source,
+                "measured.repeats_deg",
+                format!(
+                    "has {} value(s); give the individual repeats of the measurement (the funnel \
+                     method takes 5), so its noise enters the interval of the result — or mark a \
+                     stand-in value with `placeholder: true`",
+                    m.repeats_deg.len()
+                ),
+            ));
+        }
         if self.factors.is_empty() {
             return Err(field(source, "factors", "must list at least one factor"));
+        }
+        if self.factors.len() > 1 && !self.accept_unidentifiable {
+            return Err(field(
+                source,
+                "factors",
+                format!(
+                    "lists {} factors ({}) for one response ({}): one measured response fixes one \
+                     factor, the rest stay free (a surface of solutions). Calibrate one factor and \
+                     hold the others in `fixed`, or set `accept_unidentifiable: true` to take the \
+                     solution nearest the design centre as the study did",
+                    self.factors.len(),
+                    self.factors
+                        .iter()
+                        .map(|f| f.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    self.response.as_str()
+                ),
+            ));
         }
         for (i, f) in self.factors.iter().enumerate() {
             let at = format!("factors[{i}]");

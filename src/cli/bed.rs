@@ -16,6 +16,10 @@ pub struct BedArgs {
     /// Seed of the particle placement.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Soil model to fill the bin with instead of the preset's (e.g. a file written by
+    /// `subsoil calibrate`); the bed and results go under `<preset>+<file stem>`.
+    #[arg(long)]
+    pub soil: Option<PathBuf>,
     /// Where beds are kept.
     #[arg(long, default_value = "results/beds")]
     pub beds: PathBuf,
@@ -26,7 +30,11 @@ pub struct BedArgs {
 
 /// Loads the preset and returns its (cached or freshly prepared) bed, with a progress bar.
 pub fn bed_for(a: &BedArgs) -> anyhow::Result<Bed> {
-    let spec = BinSpec::load(&a.bin, &a.preset)?;
+    let mut spec = BinSpec::load(&a.bin, &a.preset)?;
+    if let Some(soil) = &a.soil {
+        spec = spec.with_soil_model(soil)?;
+        eprintln!("soil model {} (preset {})", soil.display(), spec.name);
+    }
     let pb = super::progress_bar((spec.preset.settle_max_s * 1000.0) as u64, "ms settled");
     pb.set_message(format!("preparing the {} bed (seed {})", a.preset, a.seed));
     let bed = prepared_bed(&spec, a.seed, &a.beds, |t, ke| {
@@ -44,18 +52,18 @@ pub fn run(a: BedArgs) -> anyhow::Result<()> {
         let doc = serde_json::json!({
             "preset": a.preset, "seed": a.seed, "particles": bed.sim.particles().len(),
             "bed_depth_m": bed.bed_depth_m, "settle_time_s": bed.settle_time_s, "layers": bed.layers,
-            "path": Bed::cache_path(&a.beds, &a.preset, a.seed),
+            "path": Bed::cache_path(&a.beds, &bed.spec.name, a.seed),
         });
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!(
             "bed {} (seed {}): {} particles, depth {:.0} mm, settled {:.2} s, saved to {}",
-            a.preset,
+            bed.spec.name,
             a.seed,
             bed.sim.particles().len(),
             bed.bed_depth_m * 1e3,
             bed.settle_time_s,
-            Bed::cache_path(&a.beds, &a.preset, a.seed).display()
+            Bed::cache_path(&a.beds, &bed.spec.name, a.seed).display()
         );
         println!(
             "{:<14} {:>9} {:>16} {:>14} {:>14}",

@@ -14,6 +14,9 @@ pub struct OptimiseArgs {
     /// Evaluation budget (overrides the file's).
     #[arg(long)]
     budget: Option<usize>,
+    /// Soil model instead of the preset's (e.g. a file written by `subsoil calibrate`).
+    #[arg(long)]
+    soil: Option<std::path::PathBuf>,
     /// Soil-bin preset (overrides the file's).
     #[arg(long)]
     preset: Option<String>,
@@ -35,6 +38,9 @@ pub fn run(a: OptimiseArgs) -> anyhow::Result<()> {
     }
     if let Some(p) = &a.preset {
         search.file.preset = p.clone();
+    }
+    if let Some(s) = &a.soil {
+        search.file.soil = Some(s.clone());
     }
     search
         .validate()

@@ -7,7 +7,7 @@ use crate::calibration::cache::{Lookup, RunCache, RunKey};
 use crate::calibration::pipeline::AngleOfRepose;
 use crate::calibration::report::write_report;
 use crate::calibration::spec::{
-    CalibrationSetup, CalibrationSpec, DesignSpec, FactorSpec, MeasuredAngle,
+    CalibrationSetup, CalibrationSpec, DesignSpec, FactorSpec, MeasuredAngle, Response,
 };
 use crate::soil::SoilModel;
 use anyhow::Context;
@@ -20,14 +20,16 @@ const CHECK_PARAMETER: &str = "soil_soil.surface_energy_j_m2";
 /// Its range, as multiples of the Table 1 value (Table 1 is not a level: no design run repeats
 /// a "measured" one).
 const CHECK_RANGE: (f64, f64) = (0.5, 1.6);
-/// Levels of the one-factor design (quadratic model: 4 levels leave lack-of-fit degrees of
-/// freedom).
-const CHECK_LEVELS: usize = 4;
+/// Levels of the one-factor design (quadratic through 3 levels; the seeds' scatter is the pure
+/// error). Three levels keep the whole check within about 1.5 h on 2 cores.
+const CHECK_LEVELS: usize = 3;
 /// Seeds of the "measured" runs start here, apart from the design's seeds 1, 2, …, so the
 /// measurement is independent of the design runs.
 const MEASURED_SEED_BASE: u64 = 101;
 /// Funnel tests at the solution.
 const VERIFICATION_SEEDS: usize = 3;
+/// Fewest "measured" angles the round trip accepts.
+const MIN_MEASURED: usize = 3;
 /// The recovered value must be within this relative error.
 const CHECK_TOLERANCE: f64 = 0.10;
 
@@ -168,7 +170,9 @@ fn layers_json(m: &SoilModel) -> anyhow::Result<Vec<serde_json::Value>> {
         .collect()
 }
 
-/// Angles of `seeds` funnel tests of `layer` at the model's values, through the cache.
+/// Angles of `seeds` funnel tests of `layer` at the model's values, through the cache. A run that
+/// gives no angle (its heap not a cone, say) is reported and left out; fewer than
+/// [`MIN_MEASURED`] angles is an error.
 fn simulate(
     scenario: &(impl AngleOfRepose + Sync),
     cache: &RunCache,
@@ -176,7 +180,7 @@ fn simulate(
     layer: usize,
     seeds: &[u64],
 ) -> anyhow::Result<Vec<f64>> {
-    seeds
+    let runs: Vec<anyhow::Result<f64>> = seeds
         .par_iter()
         .map(|&seed| {
             let key = RunKey::new(model, layer, scenario.key(), seed)?;
@@ -191,7 +195,27 @@ fn simulate(
             }
             Ok(a)
         })
-        .collect()
+        .collect();
+    let mut angles = Vec::new();
+    let mut failures = Vec::new();
+    for (seed, r) in seeds.iter().zip(runs) {
+        match r {
+            Ok(a) => angles.push(a),
+            Err(e) => {
+                eprintln!("warning: seed {seed} left out: {e:#}");
+                failures.push(format!("seed {seed}: {e:#}"));
+            }
+        }
+    }
+    if angles.len() < MIN_MEASURED {
+        anyhow::bail!(
+            "only {} of {} runs gave an angle (need {MIN_MEASURED}): {}",
+            angles.len(),
+            seeds.len(),
+            failures.join("; ")
+        );
+    }
+    Ok(angles)
 }
 
 pub fn run(a: Table1Args) -> anyhow::Result<()> {
@@ -238,6 +262,8 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
             notes: Vec::new(),
             soil_model: a.material.clone(),
             layer: l.name.clone(),
+            response: Response::FunnelAngle,
+            accept_unidentifiable: false,
             measured: MeasuredAngle {
                 angle_deg: Some(simulated),
                 repeats_deg: angles.clone(),

@@ -197,7 +197,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
     let root = a
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from("results/compare").join(&a.bed.preset));
+        .unwrap_or_else(|| PathBuf::from("results/compare").join(&bed.spec.name));
     let mut cases = Vec::new();
     for (path, d) in &designs {
         for &speed in &a.speeds_kmh {
@@ -210,9 +210,9 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         }
     }
     let wall_s = started.elapsed().as_secs_f64();
-    crate::scenario::soil_bin::comparison::write_comparison(&root, &a.bed.preset, &cases)?;
+    crate::scenario::soil_bin::comparison::write_comparison(&root, &bed.spec.name, &cases)?;
     if a.bed.json {
-        let doc = serde_json::json!({ "preset": a.bed.preset, "cases": cases, "wall_s": wall_s });
+        let doc = serde_json::json!({ "preset": bed.spec.name, "cases": cases, "wall_s": wall_s });
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!(

@@ -103,6 +103,9 @@ pub struct SearchFile {
     pub preset: String,
     /// Bin definition file.
     pub bin: PathBuf,
+    /// Soil model instead of the preset's (e.g. a calibrated material file).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub soil: Option<PathBuf>,
     /// Seed of the shared bed.
     pub bed_seed: u64,
     /// Evaluations the optimiser may make (initial design included; noise repeats, baselines
@@ -566,7 +569,10 @@ pub fn run_design_search(
     let started = std::time::Instant::now();
     search.validate()?;
     let f = &search.file;
-    let spec = BinSpec::load(&f.bin, &f.preset)?;
+    let mut spec = BinSpec::load(&f.bin, &f.preset)?;
+    if let Some(soil) = &f.soil {
+        spec = spec.with_soil_model(soil)?;
+    }
     let bed = prepared_bed(&spec, f.bed_seed, &paths.beds, |t, _| {
         progress(SearchProgress::Bed { t_s: t })
     })?;

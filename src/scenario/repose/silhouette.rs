@@ -86,6 +86,9 @@ pub struct ReposeConfig {
     pub min_particles: usize,
     /// Fewest surface points accepted for one flank's line fit.
     pub min_points_per_fit: usize,
+    /// Fewest flanks, as a fraction of `n_azimuths`, that must be fitted; a flank with too few
+    /// points in its band (an irregular side of the heap) is left out and reported.
+    pub min_fitted_flank_fraction: f64,
 }
 
 impl Default for ReposeConfig {
@@ -103,6 +106,7 @@ impl Default for ReposeConfig {
             spread_height_diameters: 4.0,
             min_particles: 50,
             min_points_per_fit: 4,
+            min_fitted_flank_fraction: 0.5,
         }
     }
 }
@@ -159,6 +163,12 @@ impl ReposeConfig {
             return bad(
                 "mesa_top_fraction",
                 format!("is {}; must lie in (0, 1)", self.mesa_top_fraction),
+            );
+        }
+        if !(self.min_fitted_flank_fraction > 0.0 && self.min_fitted_flank_fraction <= 1.0) {
+            return bad(
+                "min_fitted_flank_fraction",
+                format!("is {}; must lie in (0, 1]", self.min_fitted_flank_fraction),
             );
         }
         if self.min_points_per_fit < 3 {
@@ -230,6 +240,8 @@ pub struct ReposeAngle {
     pub bin_width_m: f64,
     /// Particles on the plate that the measurement used.
     pub n_particles: usize,
+    /// Flanks left out of the mean, with the reason.
+    pub skipped_flanks: Vec<String>,
 }
 
 /// Surface height above the plate per bin along one flank, keyed by bin index; bins without particles
@@ -480,6 +492,7 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
         config.fit_to_fraction * heap_height,
     );
     let mut flanks = Vec::with_capacity(config.n_azimuths);
+    let mut skipped = Vec::new();
     for f in &silhouettes {
         let azimuth_deg = f.azimuth_deg;
         let radius = f.radius.ok_or_else(|| {
@@ -496,7 +509,7 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
             .filter(|&(rho, h)| rho <= radius && h >= h_from && h <= h_to)
             .collect();
         if points.len() < config.min_points_per_fit {
-            return Err(input(format!(
+            skipped.push(format!(
                 "flank at azimuth {azimuth_deg:.0}° has only {} surface point(s) between {:.1} and {:.1} mm \
                  high (heap radius {:.1} mm = {:.1} diameters, height {:.1} diameters, {n} particles); need \
                  at least {} — a steep-walled (mesa) or small heap has no flank to fit",
@@ -507,7 +520,8 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
                 radius / diameter,
                 heap_height / diameter,
                 config.min_points_per_fit
-            )));
+            ));
+            continue;
         }
         let (intercept, slope, r_squared) = fit_line(&points);
         flanks.push(FlankFit {
@@ -524,6 +538,16 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
         });
     }
 
+    let needed = ((config.min_fitted_flank_fraction * config.n_azimuths as f64).ceil() as usize)
+        .clamp(1, config.n_azimuths);
+    if flanks.len() < needed {
+        return Err(input(format!(
+            "only {} of {} flanks could be fitted (need {needed}): {}",
+            flanks.len(),
+            config.n_azimuths,
+            skipped.join("; ")
+        )));
+    }
     let m = flanks.len() as f64;
     let angle_deg = flanks.iter().map(|f| f.angle_deg).sum::<f64>() / m;
     let spread_deg = if flanks.len() > 1 {
@@ -557,6 +581,7 @@ pub fn angle_of_repose(heap: &Heap, config: &ReposeConfig) -> Result<ReposeAngle
         slab_half_thickness_m: config.slab_half_thickness_diameters * diameter,
         bin_width_m: bin_width,
         n_particles: n,
+        skipped_flanks: skipped,
     })
 }
 
@@ -571,11 +596,14 @@ pub fn plot_profile(path: &Path, heap: &Heap, result: &ReposeAngle) -> Result<()
         |e: &dyn std::fmt::Display| Error::io(path, std::io::Error::other(e.to_string()));
 
     // Profiles in mm, one per plane; `sign` puts a plane's second flank on the negative side.
-    let planes = (result.flanks.len() / 2).max(1);
+    // Skipped flanks keep their azimuth's place: flank k of n lies at k·360°/n.
+    let n_azimuths = (result.flanks.len() + result.skipped_flanks.len()).max(2);
+    let planes = n_azimuths / 2;
     let mut profiles: Vec<Vec<(f64, f64)>> = vec![Vec::new(); planes];
     let mut lines: Vec<(usize, [(f64, f64); 2])> = Vec::new();
     let mut extent: f64 = 0.0;
-    for (k, flank) in result.flanks.iter().enumerate() {
+    for flank in &result.flanks {
+        let k = (flank.azimuth_deg / (360.0 / n_azimuths as f64)).round() as usize % n_azimuths;
         let plane = k % planes;
         let sign = if k < planes { 1.0 } else { -1.0 };
         let surface = flank_surface(

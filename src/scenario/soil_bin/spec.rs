@@ -102,6 +102,21 @@ impl BinSpec {
         Ok(spec)
     }
 
+    /// The same preset with another soil model (a calibrated material file): the preset's name
+    /// becomes `<preset>+<file stem>`, so its bed and results are kept apart from the preset's own.
+    pub fn with_soil_model(mut self, path: &Path) -> Result<Self> {
+        // Loading it here makes a missing or malformed file an error now, not after a bed.
+        crate::soil::SoilModel::load(path)?;
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "soil".into());
+        self.name = format!("{}+{stem}", self.name);
+        self.preset.soil_model = path.display().to_string();
+        self.soil_model_path = path.to_path_buf();
+        Ok(self)
+    }
+
     fn validate(&self, file: &str) -> Result<()> {
         let p = &self.preset;
         let f = |field: &str| format!("presets.{}.{field}", self.name);
