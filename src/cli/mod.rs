@@ -7,6 +7,7 @@ mod calibrate;
 mod design;
 mod optimise;
 mod repose;
+mod shear;
 mod table1;
 mod till;
 mod verify;
@@ -31,6 +32,8 @@ enum Command {
     Compare(till::CompareArgs),
     /// Virtual funnel angle-of-repose test of one soil layer (profile PNG, heap .vtp, result.json).
     Repose(repose::ReposeArgs),
+    /// Virtual direct-shear box of one soil layer: Mohr–Coulomb c and φ (curves, plots, result.json).
+    Shear(shear::ShearArgs),
     /// Design search: minimise simulated draft over groove angle, groove spacing and edge scaling.
     Optimise(optimise::OptimiseArgs),
     /// Calibrate a soil layer from its measured angle of repose (DOE + response surface + inverse solve).
@@ -57,6 +60,7 @@ pub fn main() -> anyhow::Result<()> {
         Command::Calibrate(a) => calibrate::run(a),
         Command::Table1(a) => table1::run(a),
         Command::Repose(a) => repose::run(a),
+        Command::Shear(a) => shear::run(a),
         Command::Till(a) => till::run(a),
         Command::Compare(a) => till::compare(a),
         Command::Design(c) => design::run(c),

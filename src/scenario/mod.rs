@@ -3,4 +3,5 @@
 pub mod bench_bed;
 pub mod funnel;
 pub mod packing;
+pub mod shear_box;
 pub mod soil_bin;
