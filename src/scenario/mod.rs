@@ -4,4 +4,5 @@ pub mod bench_bed;
 pub mod feed;
 pub mod packing;
 pub mod repose;
+pub mod shear_box;
 pub mod soil_bin;
