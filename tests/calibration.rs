@@ -98,7 +98,8 @@ impl AngleOfRepose for Quadratic {
 
 const BB_SPEC: &str = r#"{
     "soil_model": "table1.json", "layer": "plough_layer",
-    "measured": { "repeats_deg": [MEASURED] },
+    "measured": { "repeats_deg": [MEASURED, MEASURED] },
+    "accept_unidentifiable": true,
     "factors": [
         { "name": "soil_soil.static_friction", "low": 0.3, "high": 0.7 },
         { "name": "soil_soil.rolling_friction", "low": 0.03, "high": 0.15 },
@@ -211,7 +212,7 @@ fn one_factor_levels_design_recovers_table1_surface_energy() {
     let measured = 24.0 + 3.0 * g0 - 0.2 * g0 * g0;
     let text = format!(
         r#"{{ "soil_model": "table1.json", "layer": "plough_pan",
-             "measured": {{ "angle_deg": {measured} }},
+             "measured": {{ "repeats_deg": [{measured}, {measured}] }},
              "factors": [ {{ "name": "soil_soil.surface_energy_j_m2", "low": {}, "high": {} }} ],
              "design": {{ "type": "levels", "levels": 5 }}, "seeds_per_run": 3,
              "verification_seeds": 3, "particle_radius_mm": 8.0 }}"#,
@@ -227,6 +228,23 @@ fn one_factor_levels_design_recovers_table1_surface_energy() {
     let r = calibrate(&setup, &Gamma, &RunCache::disabled(), |_| {}).unwrap();
     let got = r.solution.values["soil_soil.surface_energy_j_m2"];
     assert!((got - g0).abs() / g0 < 0.02, "recovered {got}, true {g0}");
+    // One factor: the recovered value comes with a 95 % interval around it.
+    let [lo, hi] = r.solution.interval_95.expect("a one-factor interval");
+    assert!(lo < got && got < hi && hi - lo < 0.2 * g0, "[{lo}, {hi}] vs {got}");
+    // Its coverage over 60 independent replications of the design (other seeds) is near 95 %:
+    // between 85 % and 100 % (a binomial(60, 0.95) falls below 51 with probability < 0.5 %).
+    let covered = (0..60u64)
+        .filter(|k| {
+            let t = text.replace("\"verification_seeds\": 3", &format!("\"verification_seeds\": 3, \"seed\": {}", 100 + 50 * k));
+            let setup =
+                CalibrationSetup::new(CalibrationSpec::from_json(&t, "g.json").unwrap(), table1(), "g.json")
+                    .unwrap();
+            let r = calibrate(&setup, &Gamma, &RunCache::disabled(), |_| {}).unwrap();
+            let [lo, hi] = r.solution.interval_95.unwrap();
+            lo <= g0 && g0 <= hi
+        })
+        .count();
+    assert!(covered >= 51, "the interval covered the truth in {covered} of 60 replications");
     assert_eq!(r.observations.len(), 15);
     assert_eq!(r.particle_radius_mm, 8.0);
     assert_eq!(r.calibrated.layers[1].particle_radius_mm, 8.0);
@@ -388,14 +406,43 @@ fn bad_calibration_files_are_refused_naming_file_and_field() {
         "{e}"
     );
     for bad in ["0.0", "90.0", "95.5", "-3"] {
-        let e = spec_error(&good.replace("[35.0]", &format!("[{bad}]")));
+        let e = spec_error(&good.replace("[35.0, 35.0]", &format!("[{bad}, 35.0]")));
         assert!(
             e.contains("bad.json") && e.contains("measured.repeats_deg[0]"),
             "{bad}: {e}"
         );
     }
-    let e = spec_error(&good.replace("\"repeats_deg\": [35.0]", "\"angle_deg\": 90.0"));
+    let e = spec_error(&good.replace("\"repeats_deg\": [35.0, 35.0]", "\"angle_deg\": 90.0"));
     assert!(e.contains("measured.angle_deg"), "{e}");
+    // A measurement without its repeats has no noise to carry into the interval.
+    let e = spec_error(&good.replace("[35.0, 35.0]", "[35.0]"));
+    assert!(
+        e.contains("measured.repeats_deg") && e.contains("repeats"),
+        "{e}"
+    );
+    // Three factors from one angle: refused, naming them, unless asked for.
+    let e = spec_error(&good.replace("\"accept_unidentifiable\": true,", ""));
+    assert!(
+        e.contains("factors")
+            && e.contains("soil_soil.static_friction")
+            && e.contains("funnel_angle")
+            && e.contains("accept_unidentifiable"),
+        "{e}"
+    );
+    // A cohesion is not an angle: 120 kPa is a valid measurement, −1 kPa is not.
+    let shear = good.replace(
+        "\"layer\": \"plough_layer\",",
+        "\"layer\": \"plough_layer\", \"response\": \"shear_cohesion_kpa\",",
+    );
+    assert!(
+        CalibrationSpec::from_json(&shear.replace("[35.0, 35.0]", "[120.0, 110.0]"), "s.json")
+            .is_ok()
+    );
+    let e = spec_error(&shear.replace("[35.0, 35.0]", "[-1.0, 2.0]"));
+    assert!(
+        e.contains("measured.repeats_deg[0]") && e.contains("kPa"),
+        "{e}"
+    );
     let e = spec_error(&good.replace("soil_soil.rolling_friction", "soil_soil.rolling"));
     assert!(
         e.contains("factors[1].name") && e.contains("soil_soil.rolling_friction"),
@@ -413,6 +460,51 @@ fn bad_calibration_files_are_refused_naming_file_and_field() {
         r#"{ "type": "levels" }"#,
     ));
     assert!(e.contains("design.type") && e.contains("exactly 1"), "{e}");
+}
+
+#[test]
+fn measured_profile_example_loads_and_bad_profiles_are_refused() {
+    use subsoil::calibration::layers::MeasuredProfile;
+    let (p, model) = MeasuredProfile::load(&root().join("calibration/example_measured.json"))
+        .unwrap()
+        .expect("a profile file");
+    assert_eq!(p.layers.len(), 3);
+    for name in p.layers.keys() {
+        let spec = p.layer_spec(&model, name, 1).unwrap();
+        assert_eq!(spec.factors.len(), 1);
+        assert_eq!(spec.measured.repeats_deg.len(), 5);
+        let l = model.layer_index(name).unwrap();
+        let g = model.parameter(l, &p.factor).unwrap();
+        assert!((spec.factors[0].low - 0.5 * g).abs() < 1e-12);
+        assert!((spec.factors[0].high - 1.6 * g).abs() < 1e-12);
+    }
+    // A single-layer calibration file is not a profile.
+    assert!(
+        MeasuredProfile::load(&root().join("calibration/plough_layer.json"))
+            .unwrap()
+            .is_none()
+    );
+    let text = std::fs::read_to_string(root().join("calibration/example_measured.json")).unwrap();
+    let bad = |from: &str, to: &str| {
+        let dir = tmp("profile");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("profile.json");
+        std::fs::write(&path, text.replace(from, to)).unwrap();
+        std::fs::copy(
+            root().join("calibration/table1.json"),
+            path.with_file_name("table1.json"),
+        )
+        .unwrap();
+        MeasuredProfile::load(&path).unwrap_err().to_string()
+    };
+    let e = bad("[58.0, 61.5, 63.0, 60.0, 59.5]", "[58.0]");
+    assert!(e.contains("repeats"), "{e}");
+    let e = bad("[58.0, 61.5, 63.0, 60.0, 59.5]", "[58.0, 91.0]");
+    assert!(e.contains("measured.repeats_deg[1]"), "{e}");
+    let e = bad("\"plough_pan\": {", "\"topsoil\": {");
+    assert!(e.contains("layers.topsoil"), "{e}");
+    let e = bad("\"table1.json\"", "\"no_such_soil.json\"");
+    assert!(e.contains("no_such_soil.json"), "{e}");
 }
 
 #[test]

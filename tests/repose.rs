@@ -118,7 +118,10 @@ fn angle_rises_with_surface_energy() {
     let (lo, lo_atan) = angles_at(&[(g, 0.5)], true);
     let (hi, hi_atan) = angles_at(&[(g, 3.0)], true);
     assert!(hi > lo + 3.0, "γ 0.5 → {lo:.1}°, γ 3 → {hi:.1}°");
-    assert!(hi_atan > lo_atan + 5.0, "atan H/R: {lo_atan:.1}° → {hi_atan:.1}°");
+    assert!(
+        hi_atan > lo_atan + 5.0,
+        "atan H/R: {lo_atan:.1}° → {hi_atan:.1}°"
+    );
 }
 
 #[test]
@@ -127,7 +130,10 @@ fn angle_rises_with_rolling_friction() {
     let (lo, lo_atan) = angles_at(&[(mr, 0.02)], true);
     let (hi, hi_atan) = angles_at(&[(mr, 0.12)], true);
     assert!(hi > lo + 3.0, "μr 0.02 → {lo:.1}°, μr 0.12 → {hi:.1}°");
-    assert!(hi_atan > lo_atan + 5.0, "atan H/R: {lo_atan:.1}° → {hi_atan:.1}°");
+    assert!(
+        hi_atan > lo_atan + 5.0,
+        "atan H/R: {lo_atan:.1}° → {hi_atan:.1}°"
+    );
 }
 
 #[test]
@@ -135,7 +141,10 @@ fn angle_rises_with_static_friction() {
     let (g, mu) = ("soil_soil.surface_energy_j_m2", "soil_soil.static_friction");
     let (_, lo) = angles_at(&[(g, 0.5), (mu, 0.1)], false);
     let (_, hi) = angles_at(&[(g, 0.5), (mu, 0.9)], false);
-    assert!(hi > lo + 3.0, "atan H/R: μ 0.1 → {lo:.1}°, μ 0.9 → {hi:.1}°");
+    assert!(
+        hi > lo + 3.0,
+        "atan H/R: μ 0.1 → {lo:.1}°, μ 0.9 → {hi:.1}°"
+    );
 }
 
 #[test]
@@ -217,10 +226,10 @@ fn a_feed_the_orifice_cannot_pass_is_reported_and_still_classified() {
     s.time_limit_s = 1.5;
     let r = run_with(&table1(), &s, SEED);
     assert!(
-        r.warnings
-            .iter()
-            .any(|w| w.contains("FEED UNFINISHED") || w.contains("fell behind")
-                || w.contains("CLOGGED") || w.contains("NOT SETTLED")),
+        r.warnings.iter().any(|w| w.contains("FEED UNFINISHED")
+            || w.contains("fell behind")
+            || w.contains("CLOGGED")
+            || w.contains("NOT SETTLED")),
         "{:?}",
         r.warnings
     );

@@ -508,16 +508,13 @@ pub fn calibrate(
         };
         let mut solution = solution;
         if k == 1 && solution.in_range {
-            solution.interval_95 = one_factor_interval(
-                &final_fit,
-                solution.coded[0],
-                &spec.measured.repeats_deg,
-            )
-            .and_then(|[lo, hi]| {
-                let lo = run_to_real(&factors, &[lo]).ok()?[0];
-                let hi = run_to_real(&factors, &[hi]).ok()?[0];
-                Some([lo.min(hi), lo.max(hi)])
-            });
+            solution.interval_95 =
+                one_factor_interval(&final_fit, solution.coded[0], &spec.measured.repeats_deg)
+                    .and_then(|[lo, hi]| {
+                        let lo = run_to_real(&factors, &[lo]).ok()?[0];
+                        let hi = run_to_real(&factors, &[hi]).ok()?[0];
+                        Some([lo.min(hi), lo.max(hi)])
+                    });
         }
         (solution, None)
     };

@@ -49,6 +49,11 @@ pub enum Response {
     FunnelAngle,
     /// Angle of repose from the lifted cylinder, degrees.
     CylinderAngle,
+    /// Cohesion c of the direct-shear box's peak line, kPa (the `*_deg` fields of `measured` then
+    /// hold kPa).
+    ShearCohesionKpa,
+    /// Friction angle φ of the direct-shear box's peak line, degrees.
+    ShearFrictionAngleDeg,
 }
 
 impl Response {
@@ -57,7 +62,14 @@ impl Response {
         match self {
             Response::FunnelAngle => "funnel_angle",
             Response::CylinderAngle => "cylinder_angle",
+            Response::ShearCohesionKpa => "shear_cohesion_kpa",
+            Response::ShearFrictionAngleDeg => "shear_friction_angle_deg",
         }
+    }
+
+    /// Whether the response is an angle (0–90°) rather than a stress.
+    pub fn is_angle(self) -> bool {
+        !matches!(self, Response::ShearCohesionKpa)
     }
 }
 
@@ -298,11 +310,20 @@ impl CalibrationSpec {
                 "needs `angle_deg` or `repeats_deg` (the measured angle of repose)",
             ));
         }
+        let check = |at: &str, v: f64| {
+            if self.response.is_angle() {
+                check_angle(source, at, v)
+            } else if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(field(source, at, format!("is {v} kPa; a cohesion is ≥ 0")))
+            }
+        };
         if let Some(a) = m.angle_deg {
-            check_angle(source, "measured.angle_deg", a)?;
+            check("measured.angle_deg", a)?;
         }
         for (i, a) in m.repeats_deg.iter().enumerate() {
-            check_angle(source, &format!("measured.repeats_deg[{i}]"), *a)?;
+            check(&format!("measured.repeats_deg[{i}]"), *a)?;
         }
         if !m.placeholder && m.repeats_deg.len() < 2 {
             return Err(field(

@@ -1,20 +1,31 @@
 //! `subsoil calibrate`: calibrate one soil layer from its calibration file (SPEC §5).
 
 use crate::calibration::cache::RunCache;
-use crate::calibration::funnel_adapter::FunnelAngle;
+use crate::calibration::layers::MeasuredProfile;
+use crate::calibration::pipeline::AngleOfRepose;
 use crate::calibration::pipeline::{CalibrationReport, Progress, Stage, calibrate};
 use crate::calibration::report::write_report;
+use crate::calibration::responses::{FunnelAngle, ShearQuantity, ShearResponse};
 use crate::calibration::spec::CalibrationSetup;
+use crate::calibration::spec::Response;
 use crate::scenario::repose::HeapTestSpec;
+use crate::scenario::shear_box::ShearBoxSpec;
+use crate::soil::SoilModel;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 
 /// Options shared by `calibrate` and `table1 --check`: the funnel scenario and the run cache.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ScenarioArgs {
-    /// Heap test settings (a funnel or a cylinder file; lengths in particle diameters).
+    /// Funnel test settings (response `funnel_angle`; lengths in particle diameters).
     #[arg(long, default_value = "calibration/funnel.json")]
     pub funnel: PathBuf,
+    /// Lifted-cylinder settings (response `cylinder_angle`).
+    #[arg(long, default_value = "calibration/cylinder.json")]
+    pub cylinder: PathBuf,
+    /// Direct-shear box settings (responses `shear_cohesion_kpa`, `shear_friction_angle_deg`).
+    #[arg(long, default_value = "calibration/shear_box.json")]
+    pub shear_box: PathBuf,
     /// Accept heaps still moving at the funnel's time limit.
     #[arg(long)]
     pub allow_unsettled: bool,
@@ -29,23 +40,32 @@ pub struct ScenarioArgs {
 impl ScenarioArgs {
     /// The funnel scenario and the cache.
     pub fn load(&self) -> anyhow::Result<(FunnelAngle, RunCache)> {
-        let spec = HeapTestSpec::load(&self.funnel)?;
-        let scenario = FunnelAngle {
+        Ok((self.heap_test(&self.funnel)?, self.cache()))
+    }
+
+    /// A heap test from a settings file.
+    pub fn heap_test(&self, path: &Path) -> anyhow::Result<FunnelAngle> {
+        let spec = HeapTestSpec::load(path)?;
+        Ok(FunnelAngle {
             require_settled: !self.allow_unsettled,
             ..FunnelAngle::new(spec)
-        };
-        let cache = if self.no_cache {
+        })
+    }
+
+    /// The run cache.
+    pub fn cache(&self) -> RunCache {
+        if self.no_cache {
             RunCache::disabled()
         } else {
             RunCache::new(&self.cache)
-        };
-        Ok((scenario, cache))
+        }
     }
 }
 
 #[derive(clap::Args, Debug)]
 pub struct CalibrateArgs {
-    /// Calibration file (e.g. calibration/plough_layer.json).
+    /// Calibration file: one layer (e.g. calibration/plough_layer.json) or a measured profile
+    /// with every layer's repeats (e.g. calibration/example_measured.json).
     file: PathBuf,
     /// Print one JSON document on stdout (calibrated values, ANOVA summary, verification).
     #[arg(long)]
@@ -60,7 +80,7 @@ pub struct CalibrateArgs {
 /// Runs a calibration with a progress bar on stderr.
 pub fn run_with_progress(
     setup: &CalibrationSetup,
-    scenario: &FunnelAngle,
+    scenario: &(impl AngleOfRepose + Sync),
     cache: &RunCache,
 ) -> anyhow::Result<CalibrationReport> {
     let pb = super::progress_bar(1, "funnel tests");
@@ -113,14 +133,114 @@ pub fn summary_json(r: &CalibrationReport, out: &Path) -> serde_json::Value {
     })
 }
 
+/// Runs one calibration on the virtual test its response names.
+fn run_setup(
+    setup: &CalibrationSetup,
+    args: &ScenarioArgs,
+    cache: &RunCache,
+) -> anyhow::Result<CalibrationReport> {
+    match setup.spec.response {
+        Response::FunnelAngle => run_with_progress(setup, &args.heap_test(&args.funnel)?, cache),
+        Response::CylinderAngle => {
+            run_with_progress(setup, &args.heap_test(&args.cylinder)?, cache)
+        }
+        Response::ShearCohesionKpa | Response::ShearFrictionAngleDeg => {
+            let shear = ShearResponse {
+                spec: ShearBoxSpec::load(&args.shear_box)?,
+                quantity: if setup.spec.response == Response::ShearCohesionKpa {
+                    ShearQuantity::CohesionKpa
+                } else {
+                    ShearQuantity::FrictionAngleDeg
+                },
+            };
+            run_with_progress(setup, &shear, cache)
+        }
+    }
+}
+
+/// A measured profile (every layer's repeats, one factor): each layer calibrated in turn, then
+/// one material file with all of them.
+fn run_profile(
+    a: &CalibrateArgs,
+    profile: &MeasuredProfile,
+    model: &SoilModel,
+) -> anyhow::Result<()> {
+    let cache = a.scenario.cache();
+    let stem = a
+        .file
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "profile".into());
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results/calibration").join(&stem));
+    let mut calibrated = model.clone();
+    let mut rows = Vec::new();
+    for name in profile.layers.keys() {
+        let spec = profile.layer_spec(model, name, 1)?;
+        let setup = CalibrationSetup::new(spec, model.clone(), &a.file.display().to_string())?;
+        let report = run_setup(&setup, &a.scenario, &cache)?;
+        let dir = out.join(name);
+        write_report(&report, &dir).with_context(|| format!("writing {}", dir.display()))?;
+        let value = report.solution.values[&profile.factor];
+        let layer = calibrated.layer_index(name)?;
+        calibrated.set_parameter(layer, &profile.factor, value)?;
+        rows.push(serde_json::json!({
+            "layer": name, "factor": profile.factor, "value": value,
+            "interval_95": report.solution.interval_95, "in_range": report.solution.in_range,
+            "measured_mean": report.measured_angle_deg,
+            "verification_mean": report.verification.mean_deg,
+            "report": dir.join("report.md"),
+        }));
+        if !a.json {
+            let iv = report
+                .solution
+                .interval_95
+                .map_or("–".into(), |[lo, hi]| format!("[{lo:.4}, {hi:.4}]"));
+            println!(
+                "{name}: {} = {value:.4} (95 % {iv}); measured {:.2}, verification {:.2} ± {:.2}",
+                profile.factor,
+                report.measured_angle_deg,
+                report.verification.mean_deg,
+                report.verification.std_deg
+            );
+        }
+    }
+    calibrated.description = format!(
+        "{} calibrated by subsoil from {} ({} of {} layer(s) from {})",
+        model.description,
+        a.file.display(),
+        profile.factor,
+        profile.layers.len(),
+        profile.response.as_str()
+    );
+    let soil_path = out.join("soil.json");
+    calibrated.save(&soil_path)?;
+    if a.json {
+        let doc = serde_json::json!({ "layers": rows, "soil": soil_path });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        println!(
+            "calibrated material file: {} (use it with `subsoil compare --soil {}`)",
+            soil_path.display(),
+            soil_path.display()
+        );
+    }
+    Ok(())
+}
+
 pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
+    if let Some((profile, model)) = MeasuredProfile::load(&a.file)? {
+        return run_profile(&a, &profile, &model);
+    }
     let setup = CalibrationSetup::load(&a.file)?;
-    let (scenario, cache) = a.scenario.load()?;
+    let cache = a.scenario.cache();
     let out = a
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("results/calibration").join(&setup.spec.layer));
-    let report = run_with_progress(&setup, &scenario, &cache)?;
+    let report = run_setup(&setup, &a.scenario, &cache)?;
     write_report(&report, &out).with_context(|| format!("writing {}", out.display()))?;
     if a.json {
         println!(

@@ -4,15 +4,13 @@
 
 use super::calibrate::{ScenarioArgs, run_with_progress};
 use crate::calibration::cache::{Lookup, RunCache, RunKey};
+use crate::calibration::layers::{OneFactor, one_factor_spec};
 use crate::calibration::pipeline::AngleOfRepose;
 use crate::calibration::report::write_report;
-use crate::calibration::spec::{
-    CalibrationSetup, CalibrationSpec, DesignSpec, FactorSpec, MeasuredAngle, Response,
-};
+use crate::calibration::spec::{CalibrationSetup, MeasuredAngle, Response};
 use crate::soil::SoilModel;
 use anyhow::Context;
 use rayon::prelude::*;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 /// The round trip calibrates this parameter.
@@ -47,9 +45,12 @@ pub struct Table1Args {
     /// Nominal particle radius of the check's funnel tests, mm (default: the layers').
     #[arg(long)]
     radius_mm: Option<f64>,
-    /// Funnel tests per setting (the "measured" angle and each design level).
+    /// Funnel tests of the "measured" angle (the study took 5).
     #[arg(long, default_value_t = 5)]
     seeds: usize,
+    /// Funnel tests per design level.
+    #[arg(long, default_value_t = 3)]
+    design_seeds: usize,
     /// Output folder of the check's calibration reports.
     #[arg(long, default_value = "results/calibration/table1_check")]
     out: PathBuf,
@@ -236,8 +237,12 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
         return Ok(());
     }
 
-    if a.seeds == 0 {
-        anyhow::bail!("--seeds must be at least 1");
+    if a.seeds < MIN_MEASURED || a.design_seeds == 0 {
+        anyhow::bail!(
+            "--seeds must be at least {MIN_MEASURED} and --design-seeds at least 1 (got {} and {})",
+            a.seeds,
+            a.design_seeds
+        );
     }
     if let Some(r) = a.radius_mm
         && !(r.is_finite() && r > 0.0)
@@ -257,39 +262,28 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
             .with_context(|| format!("funnel test of {} at Table 1", l.name))?;
         let simulated = angles.iter().sum::<f64>() / angles.len() as f64;
         let gamma = l.soil_soil.surface_energy_j_m2;
-        let spec = CalibrationSpec {
-            description: format!("Table 1 round trip of {}", l.name),
-            notes: Vec::new(),
-            soil_model: a.material.clone(),
-            layer: l.name.clone(),
-            response: Response::FunnelAngle,
-            accept_unidentifiable: false,
-            measured: MeasuredAngle {
+        let mut spec = one_factor_spec(
+            OneFactor {
+                layer: &l.name,
+                response: Response::FunnelAngle,
+                factor: CHECK_PARAMETER,
+                current: gamma,
+                range: [CHECK_RANGE.0, CHECK_RANGE.1],
+                levels: CHECK_LEVELS,
+                seeds_per_level: a.design_seeds,
+                verification_seeds: VERIFICATION_SEEDS,
+                seed: 1,
+            },
+            MeasuredAngle {
                 angle_deg: Some(simulated),
                 repeats_deg: angles.clone(),
                 placeholder: false,
                 source: "simulated at Table 1 (round trip)".into(),
             },
-            factors: vec![FactorSpec {
-                name: CHECK_PARAMETER.into(),
-                low: CHECK_RANGE.0 * gamma,
-                high: CHECK_RANGE.1 * gamma,
-            }],
-            fixed: BTreeMap::new(),
-            design: DesignSpec::Levels {
-                levels: CHECK_LEVELS,
-            },
-            seeds_per_run: a.seeds,
-            verification_seeds: VERIFICATION_SEEDS,
-            seed: 1,
-            // The same seeds as the "measured" runs: differences between levels then carry
-            // less noise (common random numbers).
-            common_random_numbers: true,
-            prior: None,
-            particle_radius_mm: a.radius_mm,
-            randomise_order: false,
-            drop_insignificant_alpha: None,
-        };
+        );
+        spec.description = format!("Table 1 round trip of {}", l.name);
+        spec.soil_model = a.material.clone();
+        spec.particle_radius_mm = a.radius_mm;
         let setup =
             CalibrationSetup::new(spec, model.clone(), &format!("table1 --check ({})", l.name))?;
         let report = run_with_progress(&setup, &scenario, &cache)?;
@@ -334,12 +328,18 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
     } else {
         print_table(&model);
         println!(
-            "\nround trip: {CHECK_PARAMETER} from the simulated angles ({} seeds, {} levels over [{}, {}] × Table 1)",
-            a.seeds, CHECK_LEVELS, CHECK_RANGE.0, CHECK_RANGE.1
+            "\nround trip: {CHECK_PARAMETER} from the simulated angles ({} seeds; {} levels over [{}, {}] × Table 1, {} seeds each)",
+            a.seeds, CHECK_LEVELS, CHECK_RANGE.0, CHECK_RANGE.1, a.design_seeds
         );
         println!(
             "{:<14} {:>10} {:>10} {:>10} {:>18} {:>9} {:>22}  result",
-            "layer", "angle (°)", "Table 1", "recovered", "95 % interval", "rel. err", "verification err (°)"
+            "layer",
+            "angle (°)",
+            "Table 1",
+            "recovered",
+            "95 % interval",
+            "rel. err",
+            "verification err (°)"
         );
         for r in &results {
             let iv = &r["interval_95"];

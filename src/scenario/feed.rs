@@ -68,7 +68,11 @@ impl FeedSpec {
             ));
         }
         if self.total == 0 {
-            return Err(Error::field(source, "total", "is 0; feed at least one particle"));
+            return Err(Error::field(
+                source,
+                "total",
+                "is 0; feed at least one particle",
+            ));
         }
         if self.zone_radius < self.radius * (1.0 + self.spread) {
             return Err(Error::field(
@@ -341,11 +345,15 @@ mod tests {
     #[test]
     fn bad_settings_name_the_field() {
         let mut sp = spec(0.0, 10);
-        let e = MeteredFeed::new(sp.clone(), 1, 0.0).unwrap_err().to_string();
+        let e = MeteredFeed::new(sp.clone(), 1, 0.0)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("rate_per_s"), "{e}");
         sp.rate_per_s = 10.0;
         sp.total = 0;
-        let e = MeteredFeed::new(sp.clone(), 1, 0.0).unwrap_err().to_string();
+        let e = MeteredFeed::new(sp.clone(), 1, 0.0)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("total"), "{e}");
         sp.total = 10;
         sp.zone_radius = 0.001;

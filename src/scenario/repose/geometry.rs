@@ -235,7 +235,11 @@ mod tests {
         assert_eq!(topo.boundary_edges, 2 * 64);
         assert_eq!(topo.non_manifold_edges, 0);
         let exact = 2.0 * PI * t.radius * t.height;
-        assert!((m.area() / exact - 0.99960).abs() < 2e-4, "{}", m.area() / exact);
+        assert!(
+            (m.area() / exact - 0.99960).abs() < 2e-4,
+            "{}",
+            m.area() / exact
+        );
         assert!(t.is_inside(&Vec3::new(0.05, 0.0, 0.1), 0.0));
         assert!(!t.is_inside(&Vec3::new(0.05, 0.0, 0.1), 0.2));
         assert!(!t.is_inside(&Vec3::new(0.09, 0.0, 0.1), 0.0));

@@ -213,15 +213,10 @@ impl HeapTest {
 
         let materials = model.material_set()?;
         let steel = model.steel_index();
-        let dt = time_step_from_fraction(
-            &materials,
-            &[(self.layer, r_min)],
-            spec.time_step_fraction,
-        )?;
-        let unit_weight = soil.particle_density_kg_m3 * 4.0 / 3.0 * std::f64::consts::PI
-            * radius.powi(3)
-            * G
-            * d;
+        let dt =
+            time_step_from_fraction(&materials, &[(self.layer, r_min)], spec.time_step_fraction)?;
+        let unit_weight =
+            soil.particle_density_kg_m3 * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3) * G * d;
 
         // Boundaries and feed zone.
         let zone_height = spec.feed.zone_height_diameters * d;

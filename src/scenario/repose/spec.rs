@@ -165,7 +165,10 @@ impl HeapTestSpec {
         let mut positive = vec![
             ("plate_diameters", self.plate_diameters),
             ("feed.rate_per_s", self.feed.rate_per_s),
-            ("feed.zone_height_diameters", self.feed.zone_height_diameters),
+            (
+                "feed.zone_height_diameters",
+                self.feed.zone_height_diameters,
+            ),
             ("heap_height_diameters", self.heap_height_diameters),
             ("mesh_row_diameters", self.mesh_row_diameters),
             ("time_step_fraction", self.time_step_fraction),
@@ -178,7 +181,10 @@ impl HeapTestSpec {
                 let f = self.funnel_shape(source)?;
                 positive.extend([
                     ("funnel.top_diameters", f.top_diameters),
-                    ("funnel.orifice_height_diameters", f.orifice_height_diameters),
+                    (
+                        "funnel.orifice_height_diameters",
+                        f.orifice_height_diameters,
+                    ),
                 ]);
                 if !(f.orifice_diameters.is_finite() && f.orifice_diameters >= 3.0) {
                     return bad(
@@ -222,12 +228,18 @@ impl HeapTestSpec {
                     ("cylinder.height_diameters", c.height_diameters),
                     ("cylinder.fill_height_diameters", c.fill_height_diameters),
                     ("cylinder.lift_speed_mm_s", c.lift_speed_mm_s),
-                    ("cylinder.lift_clearance_diameters", c.lift_clearance_diameters),
+                    (
+                        "cylinder.lift_clearance_diameters",
+                        c.lift_clearance_diameters,
+                    ),
                 ]);
                 if c.inner_diameters < 4.0 {
                     return bad(
                         "cylinder.inner_diameters",
-                        format!("is {}; use at least 4 particle diameters", c.inner_diameters),
+                        format!(
+                            "is {}; use at least 4 particle diameters",
+                            c.inner_diameters
+                        ),
                     );
                 }
                 if self.plate_diameters <= c.inner_diameters {

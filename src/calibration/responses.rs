@@ -1,5 +1,6 @@
-//! The virtual heap tests (SPEC §4: metered funnel or lifted cylinder) as an [`AngleOfRepose`]
-//! problem for the calibration pipeline.
+//! The virtual tests as calibration responses: heap tests (SPEC §4: metered funnel or lifted
+//! cylinder) give an angle, the direct-shear box c or φ, each through [`AngleOfRepose`]
+//! (the pipeline's "one run → one number" problem; the name is historical).
 
 use crate::calibration::pipeline::AngleOfRepose;
 use crate::error::{Error, Result};
@@ -81,5 +82,52 @@ impl AngleOfRepose for FunnelAngle {
             "heap/v2 {} require_settled={} accept={:?}",
             v, self.require_settled, self.accept
         )
+    }
+}
+
+/// Which number of a shear test is the response.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShearQuantity {
+    /// Mohr–Coulomb cohesion of the peak line, kPa.
+    CohesionKpa,
+    /// Friction angle of the peak line, degrees.
+    FrictionAngleDeg,
+}
+
+/// The virtual direct-shear box (SPEC §4.4) as a calibration response: c or φ of one layer.
+#[derive(Debug, Clone)]
+pub struct ShearResponse {
+    /// The box's settings (`calibration/shear_box.json`).
+    pub spec: crate::scenario::shear_box::ShearBoxSpec,
+    /// Which number.
+    pub quantity: ShearQuantity,
+}
+
+impl AngleOfRepose for ShearResponse {
+    fn angle_deg(&self, model: &SoilModel, layer: usize, seed: u64) -> Result<f64> {
+        let r =
+            crate::scenario::shear_box::shear_test(model, layer, &self.spec, None, seed, |_| {})?;
+        let v = match self.quantity {
+            ShearQuantity::CohesionKpa => r.cohesion_kpa,
+            ShearQuantity::FrictionAngleDeg => r.friction_angle_deg,
+        };
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(Error::Input {
+                file: "shear box".into(),
+                message: format!("layer {} seed {seed}: the c–φ fit gave no value", r.layer),
+            })
+        }
+    }
+
+    fn key(&self) -> String {
+        let mut v = serde_json::to_value(&self.spec).unwrap_or(serde_json::Value::Null);
+        if let Some(obj) = v.as_object_mut() {
+            for k in ["description", "notes"] {
+                obj.remove(k);
+            }
+        }
+        format!("shear/v1 {:?} {}", self.quantity, v)
     }
 }
