@@ -104,7 +104,7 @@ impl MeasuredProfile {
             ));
         }
         // Each layer's spec checks its repeats, names and ranges.
-        for (name, _) in &self.layers {
+        for name in self.layers.keys() {
             self.layer_spec(model, name, 1)?.validate(source)?;
         }
         Ok(())
