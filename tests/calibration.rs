@@ -230,21 +230,33 @@ fn one_factor_levels_design_recovers_table1_surface_energy() {
     assert!((got - g0).abs() / g0 < 0.02, "recovered {got}, true {g0}");
     // One factor: the recovered value comes with a 95 % interval around it.
     let [lo, hi] = r.solution.interval_95.expect("a one-factor interval");
-    assert!(lo < got && got < hi && hi - lo < 0.2 * g0, "[{lo}, {hi}] vs {got}");
+    assert!(
+        lo < got && got < hi && hi - lo < 0.2 * g0,
+        "[{lo}, {hi}] vs {got}"
+    );
     // Its coverage over 60 independent replications of the design (other seeds) is near 95 %:
     // between 85 % and 100 % (a binomial(60, 0.95) falls below 51 with probability < 0.5 %).
     let covered = (0..60u64)
         .filter(|k| {
-            let t = text.replace("\"verification_seeds\": 3", &format!("\"verification_seeds\": 3, \"seed\": {}", 100 + 50 * k));
-            let setup =
-                CalibrationSetup::new(CalibrationSpec::from_json(&t, "g.json").unwrap(), table1(), "g.json")
-                    .unwrap();
+            let t = text.replace(
+                "\"verification_seeds\": 3",
+                &format!("\"verification_seeds\": 3, \"seed\": {}", 100 + 50 * k),
+            );
+            let setup = CalibrationSetup::new(
+                CalibrationSpec::from_json(&t, "g.json").unwrap(),
+                table1(),
+                "g.json",
+            )
+            .unwrap();
             let r = calibrate(&setup, &Gamma, &RunCache::disabled(), |_| {}).unwrap();
             let [lo, hi] = r.solution.interval_95.unwrap();
             lo <= g0 && g0 <= hi
         })
         .count();
-    assert!(covered >= 51, "the interval covered the truth in {covered} of 60 replications");
+    assert!(
+        covered >= 51,
+        "the interval covered the truth in {covered} of 60 replications"
+    );
     assert_eq!(r.observations.len(), 15);
     assert_eq!(r.particle_radius_mm, 8.0);
     assert_eq!(r.calibrated.layers[1].particle_radius_mm, 8.0);
