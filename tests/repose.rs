@@ -94,20 +94,20 @@ fn metered_pour_of_table1_soil_builds_a_cone_and_accounts_for_every_particle() {
     let r = run_with(&table1(), &small("funnel.json"), SEED);
     assert!(r.settled, "{:?}", r.warnings);
     assert_eq!(r.outcome, Outcome::Cone, "{:?}", r.warnings);
-    assert_eq!(r.feed.fed, 500);
+    assert_eq!(r.feed.fed, 900);
     assert_eq!(r.particles_in_funnel, 0);
     assert!(r.fell_off_plate <= 5, "{}", r.fell_off_plate);
     assert_eq!(
         r.particles_in_heap + r.particles_in_funnel + r.fell_off_plate,
-        500
+        900
     );
     let rep = r.repose.as_ref().unwrap();
     assert!(rep.flanks.len() >= 4 && rep.flanks.len() + rep.skipped_flanks.len() == 8);
     assert!(r.angle_deg > 20.0 && r.angle_deg < 80.0, "{}", r.angle_deg);
     // The fit band is 20–80 % of the height: every fitted flank's points lie inside the heap.
     assert!(rep.flanks.iter().all(|f| f.fit_to_m <= f.radius_m + 1e-12));
-    // Feeding 500 at 1000/s ends near 0.5 s.
-    assert!((r.feed.end_s - 0.5).abs() < 0.02, "{}", r.feed.end_s);
+    // Feeding 900 at 1000/s ends near 0.9 s.
+    assert!((r.feed.end_s - 0.9).abs() < 0.02, "{}", r.feed.end_s);
     let json = serde_json::to_value(&r).unwrap();
     assert_eq!(json["outcome"], "cone");
 }

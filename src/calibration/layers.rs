@@ -54,11 +54,7 @@ pub struct MeasuredProfile {
 impl MeasuredProfile {
     /// Reads a profile file; `None` when the file is not one (a single-layer calibration file).
     pub fn load(path: &Path) -> Result<Option<(Self, SoilModel)>> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::Parse {
-            file: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let value: serde_json::Value = crate::io::json::read_json(path)?;
         if value.get("layers").is_none() {
             return Ok(None);
         }

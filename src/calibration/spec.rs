@@ -635,7 +635,8 @@ mod tests {
         let t = t.replace(
             r#"[ { "name": "soil_soil.rolling_friction", "low": 0.05, "high": 0.2 } ]"#,
             r#"[ { "name": "soil_soil.rolling_friction", "low": 0.05, "high": 0.2 },
-                 { "name": "soil_soil.static_friction", "low": 0.3, "high": 0.7 } ]"#,
+                 { "name": "soil_soil.static_friction", "low": 0.3, "high": 0.7 } ],
+               "accept_unidentifiable": true"#,
         );
         let s = CalibrationSpec::from_json(&t, "x.json").unwrap();
         assert_eq!(

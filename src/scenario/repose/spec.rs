@@ -128,11 +128,7 @@ pub struct HeapTestSpec {
 impl HeapTestSpec {
     /// Reads and validates a heap test file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let spec: HeapTestSpec = serde_json::from_str(&text).map_err(|e| Error::Parse {
-            file: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let spec: HeapTestSpec = crate::io::json::read_json(path)?;
         spec.validate(&path.display().to_string())?;
         Ok(spec)
     }

@@ -59,11 +59,7 @@ pub struct ShearBoxSpec {
 impl ShearBoxSpec {
     /// Reads and validates a shear-box file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let spec: ShearBoxSpec = serde_json::from_str(&text).map_err(|e| Error::Parse {
-            file: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let spec: ShearBoxSpec = crate::io::json::read_json(path)?;
         spec.validate(&path.display().to_string())?;
         Ok(spec)
     }
