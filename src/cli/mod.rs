@@ -30,13 +30,13 @@ enum Command {
     Till(till::TillArgs),
     /// The study's comparison: CSS, CBSH, CBSA at 3, 5, 7 km/h on one shared bed (the main job).
     Compare(till::CompareArgs),
-    /// Virtual funnel angle-of-repose test of one soil layer (profile PNG, heap .vtp, result.json).
+    /// Virtual angle-of-repose test of one layer by metered pour (funnel or lifted cylinder): outcome, silhouette angle, PNG, VTK.
     Repose(repose::ReposeArgs),
     /// Virtual direct-shear box of one soil layer: Mohr–Coulomb c and φ (curves, plots, result.json).
     Shear(shear::ShearArgs),
     /// Design search: minimise simulated draft over groove angle, groove spacing and edge scaling.
     Optimise(optimise::OptimiseArgs),
-    /// Calibrate a soil layer from its measured angle of repose (DOE + response surface + inverse solve).
+    /// Calibrate a soil layer (or a measured profile) from a measured response: DOE, response surface, inverse solve, interval.
     Calibrate(calibrate::CalibrateArgs),
     /// Print Table 1 from the material file; --check runs the funnel round trip.
     Table1(table1::Table1Args),
