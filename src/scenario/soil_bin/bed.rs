@@ -102,9 +102,12 @@ pub fn prepared_bed(
     let path = Bed::cache_path(dir, &spec.name, seed);
     if path.exists() {
         match Bed::load(&path) {
-            Ok(bed) if bed.spec.preset == spec.preset => return Ok(bed),
+            // The soil file's contents count too: an edited material makes another bed.
+            Ok(bed) if bed.spec.preset == spec.preset && bed.model == bed_model(spec)? => {
+                return Ok(bed);
+            }
             Ok(_) => eprintln!(
-                "note: {} was made for other preset values; preparing it again",
+                "note: {} was made for other preset values or another soil model; preparing it again",
                 path.display()
             ),
             Err(e) => eprintln!("warning: {e}; preparing the bed again"),
@@ -130,6 +133,15 @@ struct PartialBed {
     sim: Simulation,
 }
 
+/// The soil model a bed of `spec` is made of: the preset's soil file at the preset's radius.
+fn bed_model(spec: &BinSpec) -> Result<SoilModel> {
+    let mut model = SoilModel::load(&spec.soil_model_path)?;
+    for l in &mut model.layers {
+        l.particle_radius_mm = spec.preset.particle_radius_mm;
+    }
+    Ok(model)
+}
+
 /// Generates, settles, compacts and trims a bed; with `checkpoint`, the state is saved
 /// there after each finished layer and a preparation cut off midway resumes from it.
 ///
@@ -144,7 +156,7 @@ pub fn prepare_bed(
     checkpoint: Option<&Path>,
     mut progress: impl FnMut(f64, f64),
 ) -> Result<Bed> {
-    let mut model = SoilModel::load(&spec.soil_model_path)?;
+    let model = bed_model(spec)?;
     let bands = spec.layer_bands();
     if bands.len() != model.layers.len() {
         return Err(Error::Input {
@@ -155,9 +167,6 @@ pub fn prepare_bed(
                 model.layers.len()
             ),
         });
-    }
-    for l in &mut model.layers {
-        l.particle_radius_mm = spec.preset.particle_radius_mm;
     }
     let set = model.material_set()?;
     let r = spec.radius();
