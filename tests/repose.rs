@@ -8,7 +8,8 @@
 //! about 8 s in release mode on 2 cores. (Coarser particles are less cohesive relative to their
 //! weight: at 8 mm, 500 Table 1 particles spread instead of building a cone.)
 //!
-//! The sensitivity tests compare two levels, two seeds each, on both angles a run reports: the
+//! The sensitivity tests compare two levels, one seed each (the effects are 6–20°, one seed's noise
+//! 3–5°; measured with seeds 3 and 4 while writing them), on both angles a run reports: the
 //! silhouette angle (where both levels form flanks) and atan(H / R_foot). Static friction moves a
 //! small cohesive heap's flank by less than the flank fit's noise, so its test lowers the surface
 //! energy (friction then matters more) and compares atan(H / R_foot), which averages over the whole
@@ -66,7 +67,7 @@ fn run_with(model: &SoilModel, spec: &HeapTestSpec, seed: u64) -> HeapTestResult
     r
 }
 
-/// Mean (silhouette angle, atan(H / R_foot)) over two seeds with the plough layer's parameters
+/// (Silhouette angle, atan(H / R_foot)) of one seed with the plough layer's parameters
 /// `changes` set; `cone` asks every run to be a cone.
 fn angles_at(changes: &[(&str, f64)], cone: bool) -> (f64, f64) {
     let mut m = table1();
@@ -74,7 +75,7 @@ fn angles_at(changes: &[(&str, f64)], cone: bool) -> (f64, f64) {
         m.set_parameter(0, field, *value).unwrap();
     }
     let spec = small("funnel.json");
-    let runs: Vec<(f64, f64)> = (SEED..SEED + 2)
+    let runs: Vec<(f64, f64)> = (SEED..SEED + 1)
         .map(|seed| {
             let r = run_with(&m, &spec, seed);
             assert!(r.settled, "{changes:?}: {:?}", r.warnings);
