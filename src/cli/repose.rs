@@ -2,6 +2,7 @@
 //! soil layer, over one or more seeds.
 
 use crate::io::vtk::{DataArray, write_mesh_vtp, write_points_vtp};
+use crate::io::write_atomic;
 use crate::scenario::repose::silhouette::{Heap, plot_profile};
 use crate::scenario::repose::{HeapTest, HeapTestResult, HeapTestSpec, TestKind, summarise};
 use crate::soil::SoilModel;
@@ -149,7 +150,10 @@ pub fn run(a: ReposeArgs) -> anyhow::Result<()> {
         "out": out.display().to_string(),
     });
     let summary_path = out.join("summary.json");
-    write_atomic(&summary_path, &(serde_json::to_string_pretty(&doc)? + "\n"))?;
+    write_atomic(
+        &summary_path,
+        (serde_json::to_string_pretty(&doc)? + "\n").as_bytes(),
+    )?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
@@ -190,13 +194,6 @@ fn one_line(r: &HeapTestResult) -> String {
         r.sim_time_s,
         r.wall_s
     )
-}
-
-/// Writes a file through a temporary name, so an interrupted run leaves no half-written file.
-fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
 }
 
 /// The run's files: `result.json`, `silhouette.png`, VTK of the particles and boundaries.
@@ -242,6 +239,7 @@ fn write_run(dir: &Path, spec: &HeapTestSpec, result: &HeapTestResult) -> anyhow
     }
     write_atomic(
         &dir.join("result.json"),
-        &(serde_json::to_string_pretty(result)? + "\n"),
-    )
+        (serde_json::to_string_pretty(result)? + "\n").as_bytes(),
+    )?;
+    Ok(())
 }

@@ -9,9 +9,10 @@
 
 use crate::dem::mesh::{TriMesh, Vec3};
 use crate::error::{Error, Result};
+use crate::io::write_atomic;
 use std::collections::HashSet;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Values of one data array, one entry per point or per cell.
 #[derive(Debug, Clone, PartialEq)]
@@ -411,19 +412,6 @@ fn check_arrays(path: &Path, kind: &str, count: usize, arrays: &[DataArray]) -> 
         }
     }
     Ok(())
-}
-
-/// Writes through a temporary file and a rename, so readers never see a half-written file.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = PathBuf::from(path);
-    let mut name = path
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
-    name.push(".tmp");
-    tmp.set_file_name(name);
-    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
 fn input(path: &Path, message: String) -> Error {
