@@ -16,6 +16,7 @@
 //! heap.
 
 use std::path::Path;
+use std::sync::OnceLock;
 use subsoil::scenario::repose::{HeapTest, HeapTestResult, HeapTestSpec, Outcome};
 use subsoil::soil::SoilModel;
 
@@ -44,15 +45,20 @@ fn small(file: &str) -> HeapTestSpec {
 }
 
 fn run_with(model: &SoilModel, spec: &HeapTestSpec, seed: u64) -> HeapTestResult {
-    let r = HeapTest {
+    let test = HeapTest {
         model: model.clone(),
         layer: 0,
         spec: spec.clone(),
         radius_m: Some(RADIUS),
         seed,
-    }
-    .run(|_| {})
-    .unwrap();
+    };
+    // One thread per heap: 900 particles keep two threads half idle, and the harness runs two
+    // tests at once. Results do not depend on the thread count.
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let r = one.install(|| test.run(|_| {})).unwrap();
     eprintln!(
         "{} seed {seed}: {} {:.1}° (atan H/R {:.1}°), H {:.1} d, {} in heap, {:.2} s sim, {:.1} s wall",
         r.test.as_str(),
@@ -90,9 +96,16 @@ fn angles_at(changes: &[(&str, f64)], cone: bool) -> (f64, f64) {
     (mean(|r| r.0), mean(|r| r.1))
 }
 
+/// The plough layer at Table 1 values, run once and shared: it is the metered-pour test's heap
+/// and the high level of the surface-energy test (γ 2.79 J/m²).
+fn table1_heap() -> &'static HeapTestResult {
+    static HEAP: OnceLock<HeapTestResult> = OnceLock::new();
+    HEAP.get_or_init(|| run_with(&table1(), &small("funnel.json"), SEED))
+}
+
 #[test]
 fn metered_pour_of_table1_soil_builds_a_cone_and_accounts_for_every_particle() {
-    let r = run_with(&table1(), &small("funnel.json"), SEED);
+    let r = table1_heap();
     assert!(r.settled, "{:?}", r.warnings);
     assert_eq!(r.outcome, Outcome::Cone, "{:?}", r.warnings);
     assert_eq!(r.feed.fed, 900);
@@ -117,8 +130,10 @@ fn metered_pour_of_table1_soil_builds_a_cone_and_accounts_for_every_particle() {
 fn angle_rises_with_surface_energy() {
     let g = "soil_soil.surface_energy_j_m2";
     let (lo, lo_atan) = angles_at(&[(g, 0.5)], true);
-    let (hi, hi_atan) = angles_at(&[(g, 3.0)], true);
-    assert!(hi > lo + 3.0, "γ 0.5 → {lo:.1}°, γ 3 → {hi:.1}°");
+    let heap = table1_heap();
+    assert_eq!(heap.outcome, Outcome::Cone, "{:?}", heap.warnings);
+    let (hi, hi_atan) = (heap.angle_deg, heap.atan_height_over_foot_deg);
+    assert!(hi > lo + 3.0, "γ 0.5 → {lo:.1}°, γ 2.79 → {hi:.1}°");
     assert!(
         hi_atan > lo_atan + 5.0,
         "atan H/R: {lo_atan:.1}° → {hi_atan:.1}°"

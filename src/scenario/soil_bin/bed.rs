@@ -550,7 +550,13 @@ mod tests {
     #[test]
     fn a_preparation_resumed_from_its_checkpoint_gives_the_same_bed() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let spec = BinSpec::load(&root.join("calibration/soil_bin.json"), "tiny").unwrap();
+        let mut spec = BinSpec::load(&root.join("calibration/soil_bin.json"), "tiny").unwrap();
+        // A quarter of the tiny bin (about 500 particles): resuming does not depend on the size,
+        // and the whole tiny bed is built by the integration tests already.
+        spec.preset.length_mm = 200.0;
+        spec.preset.width_mm = 180.0;
+        spec.preset.depth_mm = 150.0;
+        spec.preset.layer_bottoms_mm = vec![50.0, 100.0, 150.0];
         let dir = std::env::temp_dir().join(format!("subsoil-bed-resume-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let partial = dir.join("tiny-3.bed.partial");

@@ -1,5 +1,9 @@
 //! Soil-bin scenario on the `tiny` preset: bed densities and bands, tool-pass behaviour,
-//! and clear errors on bad input.
+//! and clear errors on bad input; the design search (`design_search`) on the same bed.
+//!
+//! One test binary for both, so the tiny bed is prepared once (it is the largest cost of either).
+
+mod design_search;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -25,6 +29,7 @@ fn bed() -> &'static Bed {
     })
 }
 
+/// Where the shared bed is saved; the design search reads it from here too.
 fn bed_dir() -> PathBuf {
     std::env::temp_dir().join(format!("subsoil-bin-test-{}", std::process::id()))
 }

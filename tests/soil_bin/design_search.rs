@@ -2,27 +2,18 @@
 //! ~60 mm long tool at 100 mm depth), searched over `edge_scale` alone with a budget of 7.
 //! Pins: the answer is no worse than the start on the same bed, a search interrupted and
 //! resumed in the same folder reproduces the uninterrupted one, and bad files are refused
-//! with the field named.
+//! with the field named. The search runs on the binary's shared tiny bed (`super::bed`).
 
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, MutexGuard};
 use subsoil::search::design_search::{DesignSearch, SearchOutcome, SearchPaths, run_design_search};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use super::root;
 
 fn scratch() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("subsoil-search-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-/// Searches run one at a time: they share the bed file, and the DEM already uses every core.
-fn serial() -> MutexGuard<'static, ()> {
-    static LOCK: Mutex<()> = Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// CBSA scaled down to fit the tiny bin at 100 mm depth.
@@ -71,8 +62,10 @@ fn write_search(folder: &str, budget: usize, edit: impl FnOnce(&mut Value)) -> P
 
 fn run(path: &Path, out: &str) -> SearchOutcome {
     let search = DesignSearch::load(path).unwrap();
+    // The tiny bed with seed 7, prepared once for the whole binary and read back by the search.
+    super::bed();
     let paths = SearchPaths {
-        beds: scratch().join("beds"),
+        beds: super::bed_dir(),
         out: scratch().join(out),
     };
     run_design_search(&search, &paths, &mut |_| {}).unwrap()
@@ -80,7 +73,6 @@ fn run(path: &Path, out: &str) -> SearchOutcome {
 
 #[test]
 fn search_beats_or_matches_the_start_and_resumes_to_the_same_answer() {
-    let _one = serial();
     let path = write_search("search", 7, |_| {});
     let full = run(&path, "full");
     eprintln!(
@@ -168,7 +160,6 @@ fn search_beats_or_matches_the_start_and_resumes_to_the_same_answer() {
 
 #[test]
 fn bad_search_files_are_refused_naming_the_field() {
-    let _one = serial();
     let err = |folder: &str, edit: fn(&mut Value)| {
         DesignSearch::load(&write_search(folder, 7, edit))
             .unwrap_err()
