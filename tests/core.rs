@@ -1,6 +1,8 @@
-//! DEM core behaviour: exact restart, thread-count independence, guards with clear errors.
+//! DEM core behaviour: exact restart, thread-count and vector-path independence, guards with
+//! clear errors.
 
 use rand::SeedableRng;
+use subsoil::dem::VectorUnits;
 use subsoil::dem::mesh::{TriMesh, Vec3};
 use subsoil::dem::simulation::{SimConfig, Simulation, time_step_from_fraction};
 use subsoil::dem::surface::{Motion, MovingMesh, PlaneWall};
@@ -142,6 +144,22 @@ fn results_do_not_depend_on_thread_count() {
         })
     };
     assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn the_avx2_paths_give_the_portable_paths_bits() {
+    let run = |units| {
+        let mut s = small_system();
+        s.set_vector_units(units);
+        s.run(400).unwrap();
+        (state(&s), s.state_hash())
+    };
+    let portable = run(VectorUnits::Portable);
+    if !VectorUnits::Detect.avx2() {
+        eprintln!("no AVX2 on this processor: both runs take the portable paths");
+    }
+    // Two layers (batches of one law and of mixed laws), walls and a moving plate.
+    assert_eq!(run(VectorUnits::Detect), portable);
 }
 
 #[test]

@@ -122,7 +122,7 @@ fn metered_pour_of_table1_soil_builds_a_cone_and_accounts_for_every_particle() {
     assert!(rep.flanks.iter().all(|f| f.fit_to_m <= f.radius_m + 1e-12));
     // Feeding 900 at 1000/s ends near 0.9 s.
     assert!((r.feed.end_s - 0.9).abs() < 0.02, "{}", r.feed.end_s);
-    let json = serde_json::to_value(&r).unwrap();
+    let json = serde_json::to_value(r).unwrap();
     assert_eq!(json["outcome"], "cone");
 }
 

@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use std::path::PathBuf;
+use subsoil::dem::VectorUnits;
 use subsoil::scenario::bench_bed;
 use subsoil::soil::SoilModel;
 
@@ -31,6 +32,24 @@ pub enum BenchModel {
     Jkr,
     /// Hertz–Mindlin, surface energy 0.
     Hm,
+}
+
+/// Which vector paths a bench run takes.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchVector {
+    /// AVX2 where the processor has it.
+    Detect,
+    /// The portable paths only.
+    Portable,
+}
+
+impl BenchVector {
+    fn units(self) -> VectorUnits {
+        match self {
+            BenchVector::Detect => VectorUnits::Detect,
+            BenchVector::Portable => VectorUnits::Portable,
+        }
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -75,6 +94,10 @@ pub struct BenchArgs {
     /// Seed of the bed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Vector paths: `detect` (AVX2 where the processor has it), `portable`, or both to
+    /// compare (the state hashes must agree).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "detect")]
+    vector: Vec<BenchVector>,
 }
 
 /// Where a bench bed comes from.
@@ -122,8 +145,13 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     BenchModel::Jkr => (&model, true),
                     BenchModel::Hm => (&hm, false),
                 };
-                for &t in &a.threads {
+                for (&t, &v) in a
+                    .threads
+                    .iter()
+                    .flat_map(|t| a.vector.iter().map(move |v| (t, v)))
+                {
                     let mut sim = bed.clone();
+                    sim.set_vector_units(v.units());
                     sim.set_materials(soil.material_set()?)?;
                     if *case == BenchCase::Plate {
                         bench_bed::add_plate(&mut sim, soil.steel_index())?;
@@ -139,11 +167,12 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     )?;
                     if !a.json {
                         println!(
-                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s  {:.2} pairs, {:.2} contacts per particle  state {}",
+                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:<8} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s  {:.2} pairs, {:.2} contacts per particle  state {}",
                             r.particles,
                             r.threads,
                             r.case,
                             r.model,
+                            r.vector_path,
                             r.steps,
                             r.wall_s,
                             r.particle_steps_per_s / 1e6,

@@ -10,12 +10,14 @@ pub mod neighbor;
 pub mod particles;
 pub mod simulation;
 pub mod surface;
+pub mod vector_units;
 mod wall_reach;
 
 pub use material::{Material, MaterialSet, PairCoefficients};
 pub use mesh::{TriMesh, Vec3};
 pub use simulation::{SimConfig, Simulation};
 pub use surface::{Motion, MovingMesh, PlaneWall};
+pub use vector_units::VectorUnits;
 
 /// FNV-1a over bytes: the fingerprints of states and inputs ([`Simulation::state_hash`],
 /// a tool pass's inputs), where equal means bit for bit equal.

@@ -222,7 +222,8 @@ impl NeighborList {
 
     /// Rebuilds pairs (carrying histories over) and triangle candidates for the particles
     /// `spheres` (the positions of the coming force evaluation).
-    pub(crate) fn build(&mut self, spheres: &[Sphere], meshes: &[MovingMesh]) {
+    /// `avx2`: scan on the AVX2 path (only where the processor has AVX2).
+    pub(crate) fn build(&mut self, spheres: &[Sphere], meshes: &[MovingMesh], avx2: bool) {
         let n = spheres.len();
         let r_max = spheres.iter().fold(0.0, |a: f64, s| a.max(s.r));
         let skin = self.skin;
@@ -240,35 +241,20 @@ impl NeighborList {
         let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(BLOCK))
             .into_par_iter()
             .map(|b| {
+                let rows = Rows {
+                    grid: &grid,
+                    cell_start: &cell_start,
+                    cells: &cells,
+                    spheres,
+                    skin,
+                };
                 let (i0, i1) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
-                let mut js: Vec<u32> = Vec::with_capacity(8 * (i1 - i0));
-                let mut ends: Vec<u32> = Vec::with_capacity(i1 - i0);
-                let mut kept = Kept::new();
-                for (i, s) in (i0..i1).zip(&spheres[i0..i1]) {
-                    let probe = Probe {
-                        i: i as u32,
-                        x: s.x,
-                        r: s.r,
-                        skin,
-                    };
-                    let pi = s.x;
-                    let row0 = js.len();
-                    let (cx, cy, cz) = grid.cell_coords(&pi);
-                    for z in cz.saturating_sub(1)..=(cz + 1).min(grid.dims[2] - 1) {
-                        for y in cy.saturating_sub(1)..=(cy + 1).min(grid.dims[1] - 1) {
-                            let x0 = cx.saturating_sub(1);
-                            let x1 = (cx + 1).min(grid.dims[0] - 1);
-                            // Cells x0..=x1 of one grid row are adjacent in the sorted items.
-                            let (c0, c1) = (grid.flat(x0, y, z), grid.flat(x1, y, z));
-                            let strip = cell_start[c0] as usize..cell_start[c1 + 1] as usize;
-                            cells.scan(strip, &probe, &mut kept, &mut js);
-                        }
-                    }
-                    kept.drain_into(&mut js);
-                    js[row0..].sort_unstable();
-                    ends.push(js.len() as u32);
+                #[cfg(target_arch = "x86_64")]
+                if avx2 {
+                    // SAFETY: `avx2` is set only where the processor has AVX2.
+                    return unsafe { rows.find_avx2(i0, i1) };
                 }
-                (js, ends)
+                rows.find::<false>(i0, i1)
             })
             .collect();
 
@@ -450,6 +436,68 @@ impl Kept {
     }
 }
 
+/// What the row search of a build reads.
+struct Rows<'a> {
+    grid: &'a Grid,
+    cell_start: &'a [u32],
+    cells: &'a CellOrder,
+    spheres: &'a [Sphere],
+    skin: f64,
+}
+
+impl Rows<'_> {
+    /// [`Rows::find`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The processor has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,avx2")]
+    unsafe fn find_avx2(&self, i0: usize, i1: usize) -> (Vec<u32>, Vec<u32>) {
+        self.find::<true>(i0, i1)
+    }
+
+    /// The rows of particles `i0..i1`: their pairs in order and each row's end. `AVX2`: scan
+    /// four candidates at a time (only inside [`Rows::find_avx2`]).
+    #[inline(always)]
+    fn find<const AVX2: bool>(&self, i0: usize, i1: usize) -> (Vec<u32>, Vec<u32>) {
+        let (grid, cell_start) = (self.grid, self.cell_start);
+        let mut js: Vec<u32> = Vec::with_capacity(8 * (i1 - i0));
+        let mut ends: Vec<u32> = Vec::with_capacity(i1 - i0);
+        let mut kept = Kept::new();
+        for (i, s) in (i0..i1).zip(&self.spheres[i0..i1]) {
+            let probe = Probe {
+                i: i as u32,
+                x: s.x,
+                r: s.r,
+                skin: self.skin,
+            };
+            let pi = s.x;
+            let row0 = js.len();
+            let (cx, cy, cz) = grid.cell_coords(&pi);
+            for z in cz.saturating_sub(1)..=(cz + 1).min(grid.dims[2] - 1) {
+                for y in cy.saturating_sub(1)..=(cy + 1).min(grid.dims[1] - 1) {
+                    let x0 = cx.saturating_sub(1);
+                    let x1 = (cx + 1).min(grid.dims[0] - 1);
+                    // Cells x0..=x1 of one grid row are adjacent in the sorted items.
+                    let (c0, c1) = (grid.flat(x0, y, z), grid.flat(x1, y, z));
+                    let strip = cell_start[c0] as usize..cell_start[c1 + 1] as usize;
+                    #[cfg(target_arch = "x86_64")]
+                    if AVX2 {
+                        // SAFETY: AVX2 (`AVX2` is set only in `find_avx2`).
+                        unsafe { self.cells.scan_avx2(strip, &probe, &mut kept, &mut js) };
+                        continue;
+                    }
+                    self.cells.scan_scalar(strip, &probe, &mut kept, &mut js);
+                }
+            }
+            kept.drain_into(&mut js);
+            js[row0..].sort_unstable();
+            ends.push(js.len() as u32);
+        }
+        (js, ends)
+    }
+}
+
 /// The particle whose row a scan finds: index, position, radius, and the list's skin.
 struct Probe {
     i: u32,
@@ -490,41 +538,44 @@ impl CellOrder {
     }
 
     /// Appends to `kept` the candidates of `strip` (positions in cell order) that pair with
-    /// the probe: index above its own, closer than the two radii plus the skin. A full
-    /// `kept` moves to `js`.
+    /// the probe: index above its own, closer than the two radii plus the skin, four at a
+    /// time. A full `kept` moves to `js`.
+    ///
+    /// # Safety
+    /// The processor has AVX2.
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn scan(
+    unsafe fn scan_avx2(
         &self,
         strip: std::ops::Range<usize>,
         probe: &Probe,
         kept: &mut Kept,
         js: &mut Vec<u32>,
     ) {
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+        // Every read below is within the columns: a strip ends at most at the item count,
+        // and the columns hold four more entries.
+        if strip.end + 4 <= self.index.len().min(self.x.len()).min(self.y.len())
+            && strip.end + 4 <= self.z.len().min(self.r.len())
         {
-            // Every read below is within the columns: a strip ends at most at the item
-            // count, and the columns hold four more entries.
-            if strip.end + 4 <= self.index.len().min(self.x.len()).min(self.y.len())
-                && strip.end + 4 <= self.z.len().min(self.r.len())
-            {
-                let mut k = strip.start;
-                while k < strip.end {
-                    // SAFETY: `k + 4 <= strip.end + 4` entries are readable (checked above),
-                    // and `kept` has room for four more (it is drained at `CAP`).
-                    let m = unsafe { avx_scan::pairs4(self, k, strip.end - k, probe, kept) };
-                    kept.n += m as usize;
-                    if kept.n >= Kept::CAP {
-                        kept.drain_into(js);
-                    }
-                    k += 4;
+            let mut k = strip.start;
+            while k < strip.end {
+                // SAFETY: `k + 4 <= strip.end + 4` entries are readable (checked above),
+                // `kept` has room for four more (it is drained at `CAP`), and AVX2 by the
+                // function's contract.
+                let m = unsafe { avx_scan::pairs4(self, k, strip.end - k, probe, kept) };
+                kept.n += m as usize;
+                if kept.n >= Kept::CAP {
+                    kept.drain_into(js);
                 }
-                return;
+                k += 4;
             }
+            return;
         }
         self.scan_scalar(strip, probe, kept, js);
     }
 
-    /// [`CellOrder::scan`] one candidate at a time (the same test, in the same operations).
+    /// [`CellOrder::scan_avx2`] one candidate at a time (the same test, in the same
+    /// operations).
     fn scan_scalar(
         &self,
         strip: std::ops::Range<usize>,
@@ -546,7 +597,7 @@ impl CellOrder {
 }
 
 /// The strip scan four candidates at a time, with 128- and 256-bit vectors.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+#[cfg(target_arch = "x86_64")]
 mod avx_scan {
     use super::{CellOrder, Kept, Probe};
     use std::arch::x86_64::*;
@@ -555,7 +606,8 @@ mod avx_scan {
     /// pairs at the end of `kept` (lowest lane first) and returns how many there are.
     ///
     /// # Safety
-    /// Entries `k..k + 4` of every column are readable; `kept.n + 4 <= kept.j.len()`.
+    /// Entries `k..k + 4` of every column are readable; `kept.n + 4 <= kept.j.len()`; the
+    /// processor has AVX2.
     #[inline(always)]
     pub(super) unsafe fn pairs4(
         c: &CellOrder,
@@ -731,7 +783,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg(target_arch = "x86_64")]
     fn the_vector_scan_finds_what_the_scalar_scan_finds() {
+        if !crate::dem::VectorUnits::Detect.avx2() {
+            eprintln!("no AVX2 on this processor: only the portable scan runs here");
+            return;
+        }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let spheres = cloud(&mut rng, 400, 0.05);
         // Cell order: any permutation will do for the scan.
@@ -753,7 +810,8 @@ mod tests {
                     let strip = start..(start + len).min(400);
                     let (mut a, mut b) = (Kept::new(), Kept::new());
                     let (mut ja, mut jb) = (Vec::new(), Vec::new());
-                    cells.scan(strip.clone(), &probe, &mut a, &mut ja);
+                    // SAFETY: AVX2, checked above.
+                    unsafe { cells.scan_avx2(strip.clone(), &probe, &mut a, &mut ja) };
                     cells.scan_scalar(strip, &probe, &mut b, &mut jb);
                     a.drain_into(&mut ja);
                     b.drain_into(&mut jb);
@@ -784,7 +842,7 @@ mod tests {
         // `wide`: the case whose widest row must exceed the buffer.
         for (spheres, skin, wide) in [(dense, 0.001, false), (big, 0.0005, true)] {
             let mut nl = NeighborList::new(skin);
-            nl.build(&spheres, &[]);
+            nl.build(&spheres, &[], crate::dem::VectorUnits::Detect.avx2());
             let listed: Vec<(u32, u32)> =
                 nl.pair_i.iter().copied().zip(nl.pair_j.clone()).collect();
             let expected = brute_force(&spheres, skin);

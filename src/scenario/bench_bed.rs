@@ -258,6 +258,8 @@ pub struct BenchResult {
     /// [`Simulation::state_hash`] after the timed steps, hex: equal for the same bed, case,
     /// model and step counts at any thread count, and across changes that keep results.
     pub state_hash: String,
+    /// The vector paths that ran: `avx2` or `portable` (see [`crate::dem::VectorUnits`]).
+    pub vector_path: String,
 }
 
 /// Times `steps` steps after `warmup` untimed ones on `threads` threads.
@@ -296,6 +298,12 @@ pub fn time_steps(
             pairs_per_particle: sim.neighbor_pairs() as f64 / sim.particles().len() as f64,
             contacts_per_particle: sim.pairs_in_contact() as f64 / sim.particles().len() as f64,
             state_hash: format!("{:016x}", sim.state_hash()),
+            vector_path: if sim.vector_units().avx2() {
+                "avx2"
+            } else {
+                "portable"
+            }
+            .into(),
         })
     })
 }

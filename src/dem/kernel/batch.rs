@@ -94,11 +94,33 @@ impl Batch {
     /// task's pairs `pair`: a transpose from records to columns, four contacts at a time
     /// where the processor has 256-bit vectors (field by field, a contact costs two dozen
     /// scalar stores).
-    pub(super) fn fill(&mut self, i0: usize, motion: &[Motion], history: &[Vec3]) {
+    pub(super) fn fill(&mut self, i0: usize, motion: &[Motion], history: &[Vec3], avx2: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: the kernel takes the AVX2 path only where the processor has AVX2.
+            return unsafe { self.fill_avx2(i0, motion, history) };
+        }
+        let _ = avx2;
+        self.fill_with::<false>(i0, motion, history)
+    }
+
+    /// [`Batch::fill`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The processor has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,avx2")]
+    unsafe fn fill_avx2(&mut self, i0: usize, motion: &[Motion], history: &[Vec3]) {
+        self.fill_with::<true>(i0, motion, history)
+    }
+
+    /// [`Batch::fill`]; `AVX2`: four contacts at a time (only inside `fill_avx2`).
+    #[inline(always)]
+    fn fill_with<const AVX2: bool>(&mut self, i0: usize, motion: &[Motion], history: &[Vec3]) {
         let n = self.n.min(BATCH);
         let mut k = 0;
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
-        {
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
             // One bounds check for the batch instead of one per record.
             let last = self.row[..n]
                 .iter()
@@ -110,7 +132,8 @@ impl Batch {
                     let (i, j) = (at(&self.row), at(&self.second));
                     let m = |p: [usize; 4]| p.map(|p| motion.as_ptr().wrapping_add(p).cast());
                     // SAFETY: pointers to whole records (64-byte aligned) within the slice
-                    // (every index is at most `i0 + last`), and `k + 4 <= BATCH`.
+                    // (every index is at most `i0 + last`), `k + 4 <= BATCH`, and AVX2
+                    // (`AVX2` is set only in `fill_avx2`).
                     unsafe { super::batch_avx::fill4(&mut self.input, k, m(i), m(j)) };
                     for l in k..k + 4 {
                         set3(&mut self.input.xi, l, &history[self.pair[l] as usize]);
@@ -136,16 +159,23 @@ impl Batch {
     /// each contact's own. A batch whose contacts share one law (the usual case: neighbours
     /// are mostly of one layer) reads it as a constant; otherwise the constants are first
     /// laid out per contact.
-    pub(super) fn evaluate(&mut self, laws: &[LawConstants], dt: f64, one: Option<u32>) {
+    /// `avx2`: the loops compiled for AVX2 (where the processor has it).
+    pub(super) fn evaluate(
+        &mut self,
+        laws: &[LawConstants],
+        dt: f64,
+        one: Option<u32>,
+        avx2: bool,
+    ) {
         if let Some(one) = one {
             let law = &laws[one as usize];
-            return self.run::<true>(law, law.jkr(), !law.jkr(), dt);
+            return self.run::<true>(law, law.jkr(), !law.jkr(), dt, avx2);
         }
         let n = self.n;
         let first = self.law[0];
         let law = &laws[first as usize];
         if self.law[..n].iter().all(|&l| l == first) {
-            return self.run::<true>(law, law.jkr(), !law.jkr(), dt);
+            return self.run::<true>(law, law.jkr(), !law.jkr(), dt, avx2);
         }
         let b = &mut self.input;
         let (mut any_jkr, mut any_hertz) = (false, false);
@@ -163,15 +193,22 @@ impl Batch {
             b.sqrt_pi_gamma_e[k] = f.sqrt_pi_gamma_e;
             b.sqrt_st_over_sn[k] = f.sqrt_st_over_sn;
         }
-        self.run::<false>(law, any_jkr, any_hertz, dt);
+        self.run::<false>(law, any_jkr, any_hertz, dt, avx2);
     }
 
     /// [`evaluate`] for the normal laws present in the batch.
-    fn run<const UNIFORM: bool>(&mut self, law: &LawConstants, jkr: bool, hertz: bool, dt: f64) {
+    fn run<const UNIFORM: bool>(
+        &mut self,
+        law: &LawConstants,
+        jkr: bool,
+        hertz: bool,
+        dt: f64,
+        avx2: bool,
+    ) {
         // The rolling model is the run's, the same in every law.
         match law.rolling {
-            RollingModel::OwnSpin => self.run_with::<UNIFORM, false>(law, jkr, hertz, dt),
-            RollingModel::Relative => self.run_with::<UNIFORM, true>(law, jkr, hertz, dt),
+            RollingModel::OwnSpin => self.run_with::<UNIFORM, false>(law, jkr, hertz, dt, avx2),
+            RollingModel::Relative => self.run_with::<UNIFORM, true>(law, jkr, hertz, dt, avx2),
         }
     }
 
@@ -182,12 +219,13 @@ impl Batch {
         jkr: bool,
         hertz: bool,
         dt: f64,
+        avx2: bool,
     ) {
         let (input, mid, out) = (&self.input, &mut self.mid, &mut self.out);
         match (jkr, hertz) {
-            (true, false) => evaluate::<JKR, UNIFORM, RELATIVE>(input, law, mid, out, dt),
-            (false, _) => evaluate::<HERTZ, UNIFORM, RELATIVE>(input, law, mid, out, dt),
-            (true, true) => evaluate::<MIXED, UNIFORM, RELATIVE>(input, law, mid, out, dt),
+            (true, false) => law_loops::<JKR, UNIFORM, RELATIVE>(input, law, mid, out, dt, avx2),
+            (false, _) => law_loops::<HERTZ, UNIFORM, RELATIVE>(input, law, mid, out, dt, avx2),
+            (true, true) => law_loops::<MIXED, UNIFORM, RELATIVE>(input, law, mid, out, dt, avx2),
         }
     }
 }
@@ -247,9 +285,58 @@ pub(super) const MIXED: u8 = 2;
 /// Three loops, geometry, contact radius, forces: the law is a long chain of divisions and
 /// square roots, and short loop bodies let the processor overlap more contacts (llvm-mca:
 /// the contact radius alone is bound by the divider's throughput, no longer by the chain's
-/// latency). The operations and their order per contact are the scalar law's.
+/// latency). The operations and their order per contact are the scalar law's. `avx2`: the
+/// loops compiled for AVX2 (the same operations four wide).
+#[inline(always)]
+fn law_loops<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
+    input: &BatchIn,
+    law: &LawConstants,
+    mid: &mut BatchMid,
+    out: &mut BatchOut,
+    dt: f64,
+    avx2: bool,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the kernel takes the AVX2 path only where the processor has AVX2.
+        return unsafe { evaluate_avx2::<MODE, UNIFORM, RELATIVE>(input, law, mid, out, dt) };
+    }
+    let _ = avx2;
+    evaluate::<MODE, UNIFORM, RELATIVE>(input, law, mid, out, dt)
+}
+
+/// [`evaluate_with`] for the build's target.
 #[inline(never)]
 fn evaluate<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
+    input: &BatchIn,
+    law: &LawConstants,
+    mid: &mut BatchMid,
+    out: &mut BatchOut,
+    dt: f64,
+) {
+    evaluate_with::<MODE, UNIFORM, RELATIVE>(input, law, mid, out, dt)
+}
+
+/// [`evaluate_with`] compiled for AVX2 (the compiler vectorises its loops four wide).
+///
+/// # Safety
+/// The processor has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2")]
+#[inline(never)]
+unsafe fn evaluate_avx2<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
+    input: &BatchIn,
+    law: &LawConstants,
+    mid: &mut BatchMid,
+    out: &mut BatchOut,
+    dt: f64,
+) {
+    evaluate_with::<MODE, UNIFORM, RELATIVE>(input, law, mid, out, dt)
+}
+
+/// The law loops themselves (see the comment above `law_loops`).
+#[inline(always)]
+fn evaluate_with<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
     input: &BatchIn,
     law: &LawConstants,
     mid: &mut BatchMid,

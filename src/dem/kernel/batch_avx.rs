@@ -1,6 +1,7 @@
 //! The range test and the batch's fill, four pairs at a time, with 256-bit vectors.
-//! The twin of `batch.rs` for processors with 256-bit vectors: each lane computes the
-//! scalar operations in their order.
+//! The twin of `batch.rs` for processors with AVX2: each lane computes the scalar operations
+//! in their order. Called only from functions compiled for AVX2 (`#[target_feature]`), where
+//! these inline, intrinsics included; the kernel chooses them at run time.
 
 use super::{BATCH, Batch, BatchIn, Col, PairKernel};
 use std::arch::x86_64::*;
@@ -8,7 +9,7 @@ use std::arch::x86_64::*;
 /// Four rows of four doubles (`p[c]`, 16-byte aligned) as four columns.
 ///
 /// # Safety
-/// Each `p[c]` points at four readable, 16-byte aligned doubles.
+/// Each `p[c]` points at four readable, 16-byte aligned doubles; the processor has AVX.
 #[inline(always)]
 unsafe fn transpose(p: [*const f64; 4]) -> [__m256d; 4] {
     // SAFETY: see the function's contract.
@@ -31,7 +32,6 @@ unsafe fn transpose(p: [*const f64; 4]) -> [__m256d; 4] {
 }
 
 /// [`crate::dem::PACK4`] for four doubles, as indices of their 32-bit halves.
-#[cfg(target_feature = "avx2")]
 const PACK_PD: [[i32; 8]; 16] = {
     let mut t = [[0; 8]; 16];
     let mut m = 0;
@@ -53,8 +53,7 @@ const PACK_PD: [[i32; 8]; 16] = {
 ///
 /// # Safety
 /// `pi` and `pj` hold at least four indices, each below `kernel.sphere.len()`; the batch
-/// has room for four contacts.
-#[cfg(target_feature = "avx2")]
+/// has room for four contacts; the processor has AVX2.
 #[inline(always)]
 pub(super) unsafe fn take4(
     kernel: &PairKernel<'_>,
@@ -126,10 +125,12 @@ pub(super) unsafe fn take4(
     }
 }
 
+/// # Safety
+/// The processor has AVX.
 #[inline(always)]
-fn store(c: &mut Col, k: usize, v: __m256d) {
+unsafe fn store(c: &mut Col, k: usize, v: __m256d) {
     let c = &mut c[k..k + 4];
-    // SAFETY: `c` holds four doubles.
+    // SAFETY: `c` holds four doubles; AVX by the function's contract.
     unsafe { _mm256_storeu_pd(c.as_mut_ptr(), v) }
 }
 
@@ -138,7 +139,7 @@ fn store(c: &mut Col, k: usize, v: __m256d) {
 /// lane by lane.
 ///
 /// # Safety
-/// `mi`, `mj` point at [`super::Motion`]s.
+/// `mi`, `mj` point at [`super::Motion`]s; the processor has AVX2.
 #[inline(always)]
 pub(super) unsafe fn fill4(b: &mut BatchIn, k: usize, mi: [*const f64; 4], mj: [*const f64; 4]) {
     let spin = |p: [*const f64; 4]| p.map(|p| p.wrapping_add(4));
@@ -151,15 +152,17 @@ pub(super) unsafe fn fill4(b: &mut BatchIn, k: usize, mi: [*const f64; 4], mj: [
             transpose(spin(mj)),
         )
     };
-    for c in 0..3 {
-        // SAFETY: lane-wise arithmetic.
-        let dv = unsafe { _mm256_sub_pd(vi[c], vj[c]) };
-        store(&mut b.dv[c], k, dv);
-        store(&mut b.wi[c], k, wi[c]);
-        store(&mut b.wj[c], k, wj[c]);
+    // SAFETY: lane-wise arithmetic and stores; AVX2 by the function's contract.
+    unsafe {
+        for c in 0..3 {
+            let dv = _mm256_sub_pd(vi[c], vj[c]);
+            store(&mut b.dv[c], k, dv);
+            store(&mut b.wi[c], k, wi[c]);
+            store(&mut b.wj[c], k, wj[c]);
+        }
+        store(&mut b.mi, k, vi[3]);
+        store(&mut b.mj, k, vj[3]);
+        store(&mut b.si, k, wi[3]);
+        store(&mut b.sj, k, wj[3]);
     }
-    store(&mut b.mi, k, vi[3]);
-    store(&mut b.mj, k, vj[3]);
-    store(&mut b.si, k, wi[3]);
-    store(&mut b.sj, k, wj[3]);
 }

@@ -124,6 +124,9 @@ pub(crate) struct PairKernel<'a> {
     /// worst one (a little below the caller's limit, so that every overlap the caller's
     /// ratio test would reject is tracked).
     pub watch: f64,
+    /// Take the AVX2 paths (only where the processor has AVX2: see
+    /// [`crate::dem::VectorUnits`]).
+    pub avx2: bool,
 }
 
 /// One pair as the law reads it.
@@ -307,8 +310,37 @@ impl PairKernel<'_> {
         (out.worst.overlap / out.worst.radius, out.worst.pair)
     }
 
-    /// The pairs of rows `i0..i1` (one task's whole blocks) into `out`.
+    /// The pairs of rows `i0..i1` (one task's whole blocks) into `out`, on the AVX2 path
+    /// where the kernel may take it.
     fn block(&self, i0: usize, i1: usize, out: &mut Slices<'_>, batch: &mut Batch) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where the processor has AVX2.
+            return unsafe { self.block_avx2(i0, i1, out, batch) };
+        }
+        self.block_with::<false>(i0, i1, out, batch)
+    }
+
+    /// [`PairKernel::block`] compiled for AVX2, whatever the build's target.
+    ///
+    /// # Safety
+    /// The processor has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,avx2")]
+    unsafe fn block_avx2(&self, i0: usize, i1: usize, out: &mut Slices<'_>, batch: &mut Batch) {
+        self.block_with::<true>(i0, i1, out, batch)
+    }
+
+    /// [`PairKernel::block`]; `AVX2`: range-test four pairs at a time with 256-bit vectors
+    /// (only inside [`PairKernel::block_avx2`]).
+    #[inline(always)]
+    fn block_with<const AVX2: bool>(
+        &self,
+        i0: usize,
+        i1: usize,
+        out: &mut Slices<'_>,
+        batch: &mut Batch,
+    ) {
         let (sphere, motion) = (self.sphere, self.motion);
         for ((f, t), h) in out
             .force
@@ -347,8 +379,8 @@ impl PairKernel<'_> {
             // not read), after the chunk.
             let mut pushed = 0u32;
             let mut l = 0;
-            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-            {
+            #[cfg(target_arch = "x86_64")]
+            if AVX2 {
                 // One bounds check for the chunk instead of one per record.
                 let last = pi.iter().chain(pj).fold(0, |a, &b| a.max(b));
                 if n > 0 && (last as usize) < sphere.len() {
@@ -357,8 +389,9 @@ impl PairKernel<'_> {
                             self.flush(batch, out);
                         }
                         let pair = c0 + l - out.base;
-                        // SAFETY: four pairs from `l` whose indices are at most `last`, and
-                        // room for four contacts in the batch.
+                        // SAFETY: four pairs from `l` whose indices are at most `last`,
+                        // room for four contacts in the batch, and AVX2 (`AVX2` is set only
+                        // in `block_avx2`).
                         let m =
                             unsafe { batch_avx::take4(self, batch, &pi[l..], &pj[l..], pair, i0) };
                         pushed |= m << l;
@@ -417,7 +450,7 @@ impl PairKernel<'_> {
     /// [`PairKernel::take1`] for four pairs (see `batch_avx::take4`).
     #[inline(never)]
     #[cold]
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[cfg(target_arch = "x86_64")]
     fn take4_slowly(&self, b: &mut Batch, pi: &[u32], pj: &[u32], pair: usize, i0: usize) -> u32 {
         (0..4).fold(0, |m, l| {
             m | (self.take1(b, pi[l], pj[l], pair + l, i0) as u32) << l
@@ -433,8 +466,8 @@ impl PairKernel<'_> {
         if self.one_law.is_none() {
             b.locate(self, out.row_base);
         }
-        b.fill(out.row_base, self.motion, out.history);
-        b.evaluate(self.laws, self.dt, self.one_law);
+        b.fill(out.row_base, self.motion, out.history, self.avx2);
+        b.evaluate(self.laws, self.dt, self.one_law, self.avx2);
         // Torques cut to the forces' length: one bounds check serves both.
         let rows = out.force.len();
         let (out_force, out_torque) = (&mut *out.force, &mut out.torque[..rows]);
@@ -541,7 +574,7 @@ impl Worst {
 }
 
 mod batch;
-#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+#[cfg(target_arch = "x86_64")]
 mod batch_avx;
 mod law;
 #[cfg(test)]

@@ -60,6 +60,12 @@ fn random_pairs(n: usize, seed: u64) -> Vec<PairInput> {
         .collect()
 }
 
+/// The vector paths this processor can take: portable, and AVX2 where it has it.
+fn vector_paths() -> Vec<bool> {
+    let avx2 = crate::dem::VectorUnits::Detect.avx2();
+    [false].into_iter().chain(avx2.then_some(true)).collect()
+}
+
 impl Batch {
     /// Adds contact `k` with its inputs as given.
     fn push_input(&mut self, k: usize, law: usize, q: &PairInput) {
@@ -81,7 +87,11 @@ fn batch_gives_the_scalar_law_bit_for_bit() {
     let (mut vector, mut fallback, mut sliding) = (0, 0, 0);
     let cases = [(1, MIXED), (2, JKR), (3, HERTZ)];
     let models = [RollingModel::OwnSpin, RollingModel::Relative];
-    for (rolling, (seed, mode)) in models.into_iter().flat_map(|r| cases.map(|c| (r, c))) {
+    let runs = models
+        .into_iter()
+        .flat_map(|r| cases.map(|c| (r, c)))
+        .flat_map(|rc| vector_paths().into_iter().map(move |avx2| (rc, avx2)));
+    for ((rolling, (seed, mode)), avx2) in runs {
         let pairs: Vec<PairInput> = random_pairs(300, seed)
             .into_iter()
             .map(|mut q| {
@@ -101,7 +111,7 @@ fn batch_gives_the_scalar_law_bit_for_bit() {
             for (k, q) in chunk.iter().enumerate() {
                 b.push_input(k, q.law.jkr() as usize, q);
             }
-            b.evaluate(&laws, dt, None);
+            b.evaluate(&laws, dt, None, avx2);
             for (k, q) in chunk.iter().enumerate() {
                 let r = pair_scalar(q, dt).expect("in range");
                 let bits = |v: Vec3| v.map(f64::to_bits);
@@ -175,6 +185,7 @@ fn kernel<'a>(
         dt: 1e-5,
         gravity: Vec3::zeros(),
         watch: 0.3,
+        avx2: crate::dem::VectorUnits::Detect.avx2(),
     }
 }
 
@@ -199,10 +210,10 @@ fn the_range_test_takes_exactly_the_pairs_in_force_with_their_geometry() {
         let singly = (0..4).fold(0u32, |m, l| {
             m | (kernel.take1(&mut one, pi[g + l], pj[g + l], g + l, i0) as u32) << l
         });
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        {
+        #[cfg(target_arch = "x86_64")]
+        if kernel.avx2 {
             let mut four = Batch::new();
-            // SAFETY: four pairs of valid indices; an empty batch has room.
+            // SAFETY: four pairs of valid indices; an empty batch has room; AVX2 is there.
             let m =
                 unsafe { super::batch_avx::take4(&kernel, &mut four, &pi[g..], &pj[g..], g, i0) };
             assert_eq!(m, singly, "group {g}");
@@ -258,14 +269,27 @@ fn the_range_test_takes_exactly_the_pairs_in_force_with_their_geometry() {
 fn batch_fill_copies_the_records() {
     let (_, motion) = random_records(40, 12);
     let history: Vec<Vec3> = (0..100).map(|k| Vec3::repeat(k as f64 * 1e-6)).collect();
-    let mut b = Batch::new();
     // An odd count: groups of four and a remainder.
     let contacts: Vec<(usize, usize, usize)> = (0..23).map(|k| (3 * k + 1, k % 7, 7 + k)).collect();
-    for &(pair, row, second) in &contacts {
-        b.push(pair, row, second, 0);
-    }
     let i0 = 2;
-    b.fill(i0, &motion, &history);
+    for avx2 in vector_paths() {
+        let mut b = Batch::new();
+        for &(pair, row, second) in &contacts {
+            b.push(pair, row, second, 0);
+        }
+        b.fill(i0, &motion, &history, avx2);
+        check_fill(&b, &contacts, i0, &motion, &history);
+    }
+}
+
+/// The batch holds the records of `contacts` as `fill` must have copied them.
+fn check_fill(
+    b: &Batch,
+    contacts: &[(usize, usize, usize)],
+    i0: usize,
+    motion: &[Motion],
+    history: &[Vec3],
+) {
     let bits = |v: Vec3| v.map(f64::to_bits);
     for (k, &(pair, row, second)) in contacts.iter().enumerate() {
         let (i, j) = (i0 + row, i0 + second);

@@ -21,6 +21,7 @@ use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
 use crate::dem::particles::Particles;
 use crate::dem::surface::{MovingMesh, PlaneWall};
+use crate::dem::vector_units::VectorUnits;
 use crate::dem::wall_reach::WallReach;
 use crate::error::{Error, Result};
 use rayon::prelude::*;
@@ -166,6 +167,9 @@ pub struct Simulation {
     slot_count: Vec<u8>,
     slots: Vec<[WallSlot; WALL_SLOTS]>,
     forces_valid: bool,
+    /// Which vector paths the steps take: how the state is computed, not part of it (not
+    /// stored; the same bits either way).
+    vector_units: VectorUnits,
     scratch: Scratch,
 }
 
@@ -191,6 +195,7 @@ impl Simulation {
             slot_count: Vec::new(),
             slots: Vec::new(),
             forces_valid: false,
+            vector_units: VectorUnits::default(),
             scratch: Scratch::default(),
         })
     }
@@ -273,6 +278,17 @@ impl Simulation {
     /// guard only stops a run, so nothing else depends on it.
     pub fn set_max_overlap_fraction(&mut self, fraction: f64) {
         self.config.max_overlap_fraction = fraction;
+    }
+
+    /// Which vector paths the steps take ([`VectorUnits::Detect`] unless set).
+    pub fn vector_units(&self) -> VectorUnits {
+        self.vector_units
+    }
+
+    /// Chooses the vector paths of the coming steps: the results are the same bits either
+    /// way, only the speed differs.
+    pub fn set_vector_units(&mut self, units: VectorUnits) {
+        self.vector_units = units;
     }
 
     /// Materials and pair coefficients.
@@ -524,7 +540,8 @@ impl Simulation {
         self.check_settings()?;
         self.neighbors.skin = self.config.skin;
         self.pack_records();
-        self.neighbors.build(&self.scratch.sphere, &self.meshes);
+        self.neighbors
+            .build(&self.scratch.sphere, &self.meshes, self.vector_units.avx2());
         // dt = 0: evaluate forces without adding to the tangential springs.
         let gap = self.largest_cutoff_gap();
         self.compute_forces(0.0, gap, false)?;
@@ -579,7 +596,8 @@ impl Simulation {
             .neighbors
             .needs_rebuild_after(moved, self.particles.len(), &self.meshes, margin)
         {
-            self.neighbors.build(&self.scratch.sphere, &self.meshes);
+            self.neighbors
+                .build(&self.scratch.sphere, &self.meshes, self.vector_units.avx2());
         }
         self.compute_forces(dt, gap, true)?;
         self.time += dt;

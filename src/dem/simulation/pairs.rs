@@ -58,6 +58,7 @@ impl Simulation {
             dt: dt_history,
             gravity: self.config.gravity,
             watch: self.config.max_overlap_fraction * (1.0 - 1e-9),
+            avx2: self.vector_units.avx2(),
         };
         let n = p.len();
         let worst = ctx.rows(

@@ -171,6 +171,7 @@ impl From<Record> for Simulation {
             slot_count: r.slot_count,
             slots: r.slots,
             forces_valid: r.forces_valid,
+            vector_units: Default::default(),
             scratch: Scratch::default(),
         }
     }
