@@ -65,6 +65,28 @@ pub enum Error {
 }
 
 impl Error {
+    /// The input the error is about (a file path, `command line`, `settings`), where it is
+    /// about one: what a caller matches on instead of the message text.
+    pub fn input(&self) -> Option<&str> {
+        match self {
+            Error::Io { path, .. } => Some(path),
+            Error::Parse { file, .. }
+            | Error::InvalidField { file, .. }
+            | Error::Input { file, .. }
+            | Error::Corrupt { file, .. } => Some(file),
+            Error::Simulation { .. } => None,
+        }
+    }
+
+    /// The field at fault, with its path in the input (`variables[0].bounds`), where one
+    /// field is.
+    pub fn field_path(&self) -> Option<&str> {
+        match self {
+            Error::InvalidField { field, .. } => Some(field),
+            _ => None,
+        }
+    }
+
     /// An I/O error on `path`.
     pub fn io(path: &Path, source: std::io::Error) -> Self {
         Error::Io {

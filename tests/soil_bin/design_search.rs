@@ -160,52 +160,51 @@ fn search_beats_or_matches_the_start_and_resumes_to_the_same_answer() {
 
 #[test]
 fn bad_search_files_are_refused_naming_the_field() {
+    // The field at fault, as the error names it (not parsed from the text), and the message.
     let err = |folder: &str, edit: fn(&mut Value)| {
-        DesignSearch::load(&write_search(folder, 7, edit))
-            .unwrap_err()
-            .to_string()
+        let e = DesignSearch::load(&write_search(folder, 7, edit)).unwrap_err();
+        assert!(e.input().unwrap().ends_with("search.json"), "{e}");
+        (e.field_path().map(String::from), e.to_string())
     };
-    let e = err("reversed", |s| {
+    let field = |f: &str| Some(f.to_string());
+    let (f, e) = err("reversed", |s| {
         s["variables"][0]["bounds"] = json!([1.2, 0.8])
     });
-    assert!(
-        e.contains("variables[0].bounds") && e.contains("[1.2, 0.8]"),
-        "{e}"
-    );
-    let e = err("unknown", |s| {
+    assert_eq!(f, field("variables[0].bounds"));
+    assert!(e.contains("[1.2, 0.8]"), "{e}");
+    let (f, e) = err("unknown", |s| {
         s["variables"][0]["name"] = json!("groove_depth_mm")
     });
-    assert!(
-        e.contains("variables[0].name") && e.contains("groove_depth_mm"),
-        "{e}"
-    );
-    let e = err("budget", |s| s["budget"] = json!(4));
-    assert!(e.contains("`budget`") && e.contains("5 runs"), "{e}");
-    let e = err("runs", |s| s["initial_design"]["runs"] = json!(2));
-    assert!(e.contains("initial_design.runs"), "{e}");
-    let e = err("bb", |s| {
+    assert_eq!(f, field("variables[0].name"));
+    assert!(e.contains("groove_depth_mm"), "{e}");
+    let (f, e) = err("budget", |s| s["budget"] = json!(4));
+    assert_eq!(f, field("budget"));
+    assert!(e.contains("5 runs"), "{e}");
+    let (f, _) = err("runs", |s| s["initial_design"]["runs"] = json!(2));
+    assert_eq!(f, field("initial_design.runs"));
+    let (f, e) = err("bb", |s| {
         s["initial_design"] = json!({ "type": "box_behnken", "center_points": 1 })
     });
-    assert!(
-        e.contains("initial_design") && e.contains("3 variables"),
-        "{e}"
-    );
-    let e = err("speed", |s| s["speeds_kmh"] = json!([0.0]));
-    assert!(e.contains("speeds_kmh"), "{e}");
+    assert_eq!(f, field("initial_design"));
+    assert!(e.contains("3 variables"), "{e}");
+    let (f, _) = err("speed", |s| s["speeds_kmh"] = json!([0.0]));
+    assert_eq!(f, field("speeds_kmh"));
     // A bound the family cannot take (a 1 mm groove spacing is narrower than the 5 mm groove).
-    let e = err("corner", |s| {
+    let (f, e) = err("corner", |s| {
         s["variables"] = json!([{ "name": "spacing_mm", "bounds": [1.0, 25.0] }])
     });
-    assert!(e.contains("`variables`") && e.contains("corner"), "{e}");
-    let e = err("depth", |s| {
+    assert_eq!(f, field("variables"));
+    assert!(e.contains("corner"), "{e}");
+    let (f, e) = err("depth", |s| {
         s["baselines"] = json!({ "CSS": root().join("designs/css.json") })
     });
-    assert!(e.contains("baselines.CSS") && e.contains("350 mm"), "{e}");
-    let e = err("preset", |s| s["preset"] = json!("huge"));
-    assert!(e.contains("preset") && e.contains("quick"), "{e}");
+    assert_eq!(f, field("baselines.CSS"));
+    assert!(e.contains("350 mm"), "{e}");
+    let (f, e) = err("preset", |s| s["preset"] = json!("huge"));
+    assert_eq!(f, field("preset"));
+    assert!(e.contains("quick"), "{e}");
     // The budget of the command line is checked again.
     let mut s = DesignSearch::load(&write_search("override", 7, |_| {})).unwrap();
     s.file.budget = 3;
-    let e = s.validate().unwrap_err().to_string();
-    assert!(e.contains("`budget`"), "{e}");
+    assert_eq!(s.validate().unwrap_err().field_path(), Some("budget"));
 }
