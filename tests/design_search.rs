@@ -7,7 +7,9 @@
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
-use subsoil::search::design_search::{DesignSearch, SearchOutcome, SearchPaths, run_design_search};
+use subsoil::search::design_search::{
+    DesignSearch, SearchEvent, SearchOutcome, SearchPaths, run_design_search,
+};
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -75,7 +77,7 @@ fn run(path: &Path, out: &str) -> SearchOutcome {
         beds: scratch().join("beds"),
         out: scratch().join(out),
     };
-    run_design_search(&search, &paths, &mut |_| {}).unwrap()
+    run_design_search(&search, &paths, |_: SearchEvent<'_>| {}).unwrap()
 }
 
 #[test]

@@ -10,7 +10,7 @@ use subsoil::scenario::soil_bin::outputs::{
 };
 use subsoil::scenario::soil_bin::spec::BinSpec;
 use subsoil::scenario::soil_bin::tool_pass::{
-    ForceSample, PassKey, TillOutcome, pass_inputs, run_tool_pass,
+    PassEvent, PassKey, TillOutcome, pass_inputs, run_tool_pass,
 };
 
 fn root() -> &'static Path {
@@ -50,7 +50,7 @@ fn plate(width: f64, depth: f64) -> TriMesh {
 }
 
 fn pass(mesh: &TriMesh, depth: f64, speed: f64) -> TillOutcome {
-    let mut quiet = |_: &subsoil::dem::Simulation, _: &ForceSample, _: f64| {};
+    let mut quiet = |_: PassEvent<'_>| {};
     run_tool_pass(bed(), "plate", mesh, depth, speed, None, &mut quiet).unwrap()
 }
 
@@ -209,7 +209,7 @@ fn flat_plate_draft_rises_with_immersed_area() {
 
 #[test]
 fn bad_input_gives_clear_errors() {
-    let mut quiet = |_: &subsoil::dem::Simulation, _: &ForceSample, _: f64| {};
+    let mut quiet = |_: PassEvent<'_>| {};
     let e = run_tool_pass(bed(), "plate", &plate(0.1, 0.1), 0.1, 0.0, None, &mut quiet)
         .err()
         .unwrap()

@@ -2,8 +2,10 @@
 
 use anyhow::Context;
 use std::path::PathBuf;
+use subsoil::observe::Event;
+use subsoil::scenario::soil_bin::tool_pass::PassEvent;
 use subsoil::search::design_search::{
-    DesignSearch, SearchOutcome, SearchPaths, SearchProgress, run_design_search,
+    DesignSearch, SearchEvent, SearchOutcome, SearchPaths, run_design_search,
 };
 
 #[derive(clap::Args, Debug)]
@@ -61,26 +63,26 @@ pub fn run(a: OptimiseArgs) -> anyhow::Result<()> {
         + 1
         + f.baselines.len();
     let pb = super::progress_bar(planned as u64, "evaluations");
-    let mut progress = |p: SearchProgress| match p {
-        SearchProgress::Bed { t_s } => {
-            pb.set_message(format!("settling the shared bed: {t_s:.2} s"))
+    let progress = |e: SearchEvent<'_>| match e {
+        SearchEvent::Bed(Event::Progress { done, .. }) => {
+            pb.set_message(format!("settling the shared bed: {done:.2} s"))
         }
-        SearchProgress::Start { label, cached } => {
+        SearchEvent::Bed(e) => super::log_event(&pb, &e),
+        SearchEvent::Start { label, cached } => {
             pb.set_message(format!("{label}{}", if cached { " (cached)" } else { "" }))
         }
-        SearchProgress::Pass {
+        SearchEvent::Pass {
             label,
             speed_kmh,
-            fraction,
-            draft_n,
+            event: PassEvent::Sample { sample, t_end, .. },
         } => pb.set_message(format!(
-            "{label} at {speed_kmh} km/h: {:.0} %, draft {draft_n:.0} N",
-            100.0 * fraction
+            "{label} at {speed_kmh} km/h: {:.0} %, draft {:.0} N",
+            100.0 * sample.t_s / t_end,
+            -sample.force_n[0]
         )),
-        SearchProgress::BedNote(e) => super::log_event(&pb, e),
-        SearchProgress::Done { .. } => pb.inc(1),
+        SearchEvent::Done { .. } => pb.inc(1),
     };
-    let outcome = run_design_search(&search, &paths, &mut progress)
+    let outcome = run_design_search(&search, &paths, progress)
         .with_context(|| format!("design search {}", a.search.display()))?;
     pb.finish_and_clear();
     if a.json {

@@ -3,13 +3,12 @@
 use super::bed::{BedArgs, bed_for};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
-use subsoil::dem::simulation::Simulation;
 use subsoil::design::{build_mesh, load_design};
 use subsoil::scenario::soil_bin::bed::Bed;
 use subsoil::scenario::soil_bin::outputs::{
     FinishedCase, VtkSeriesWriter, finished_case, write_particles, write_till_outputs,
 };
-use subsoil::scenario::soil_bin::tool_pass::{ForceSample, TillResult, pass_inputs, run_tool_pass};
+use subsoil::scenario::soil_bin::tool_pass::{PassEvent, TillResult, pass_inputs, run_tool_pass};
 
 #[derive(clap::Args, Debug)]
 pub struct TillArgs {
@@ -84,7 +83,11 @@ pub fn run_case(
     let mut next_vtk = 0.0;
     let mut vtk_error: Option<subsoil::Error> = None;
     let started = std::time::Instant::now();
-    let mut observer = |sim: &Simulation, s: &ForceSample, t_end: f64| {
+    let observer = |PassEvent::Sample {
+                        sim,
+                        sample: s,
+                        t_end,
+                    }: PassEvent<'_>| {
         pb.set_position((1000.0 * s.t_s / t_end) as u64);
         let rate = sim.step_count() as f64 / started.elapsed().as_secs_f64().max(1e-9);
         pb.set_message(format!(
@@ -107,7 +110,7 @@ pub fn run_case(
         design.working_depth_m(),
         speed_kmh,
         Some(&out.join("resume.state")),
-        &mut observer,
+        observer,
     )
     .with_context(|| format!("tool pass of {} at {speed_kmh} km/h", design.name()))?;
     pb.finish_and_clear();

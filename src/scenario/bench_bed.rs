@@ -44,7 +44,7 @@ pub fn settled_bed(
     particles: usize,
     seed: u64,
     cache_dir: &Path,
-    mut observer: impl Observer,
+    mut observer: impl Observer<Event>,
 ) -> Result<Simulation> {
     let path = cache_path(cache_dir, particles, seed);
     if path.exists() {

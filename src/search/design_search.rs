@@ -27,9 +27,10 @@ mod outputs;
 use super::surrogate::{InitialDesign, Role, StopReason, SurrogateConfig, minimise};
 use crate::design::{Design, DesignVariable, load_design};
 use crate::error::{Error, Result};
-use crate::observe::Event;
+use crate::observe::{Event, Observer};
 use crate::scenario::soil_bin::bed::prepared_bed;
 use crate::scenario::soil_bin::spec::BinSpec;
+use crate::scenario::soil_bin::tool_pass::PassEvent;
 use evaluate::{Case, EvaluationRecord, Evaluator, SearchObjective};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -232,16 +233,11 @@ pub struct SearchOutcome {
     pub wall_s: f64,
 }
 
-/// What the search reports while it runs.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SearchProgress<'a> {
-    /// The shared bed is settling (only when it is not cached): simulated time, s.
-    Bed {
-        /// Simulated settling time so far, s.
-        t_s: f64,
-    },
-    /// A note or warning from preparing the shared bed (see [`crate::observe::Event`]).
-    BedNote(&'a Event),
+/// What the search reports while it runs, to an [`Observer`].
+#[derive(Clone)]
+pub enum SearchEvent<'a> {
+    /// From preparing the shared bed (only when it is not cached).
+    Bed(Event),
     /// An evaluation starts (`cached`: read back from the cache, no pass run).
     Start {
         /// What is evaluated.
@@ -249,16 +245,14 @@ pub enum SearchProgress<'a> {
         /// True when it comes from the cache.
         cached: bool,
     },
-    /// A tool pass advanced.
+    /// From a tool pass of an evaluation.
     Pass {
         /// What is evaluated.
         label: &'a str,
         /// Speed of this pass, km/h.
         speed_kmh: f64,
-        /// Fraction of the pass done.
-        fraction: f64,
-        /// Current draft, N.
-        draft_n: f64,
+        /// The pass's own event.
+        event: PassEvent<'a>,
     },
     /// An evaluation finished.
     Done {
@@ -268,6 +262,9 @@ pub enum SearchProgress<'a> {
         objective_n: f64,
     },
 }
+
+/// The search's observer as the evaluator takes it.
+type SearchObserver<'o> = dyn for<'e> Observer<SearchEvent<'e>> + 'o;
 
 /// Where a search reads its bed from and writes its results.
 #[derive(Debug, Clone)]
@@ -597,8 +594,9 @@ impl DesignSearch {
 pub fn run_design_search(
     search: &DesignSearch,
     paths: &SearchPaths,
-    progress: &mut dyn FnMut(SearchProgress),
+    mut observer: impl for<'e> Observer<SearchEvent<'e>>,
 ) -> Result<SearchOutcome> {
+    let observer: &mut SearchObserver = &mut observer;
     let started = std::time::Instant::now();
     search.validate()?;
     let f = &search.file;
@@ -606,9 +604,8 @@ pub fn run_design_search(
     if let Some(soil) = &f.soil {
         spec = spec.with_soil_model(soil)?;
     }
-    let bed = prepared_bed(&spec, f.bed_seed, &paths.beds, |e: Event| match e {
-        Event::Progress { done, .. } => progress(SearchProgress::Bed { t_s: done }),
-        other => progress(SearchProgress::BedNote(&other)),
+    let bed = prepared_bed(&spec, f.bed_seed, &paths.beds, |e: Event| {
+        observer.observe(SearchEvent::Bed(e))
     })?;
     let evaluator = Evaluator::new(search, &bed, &paths.out)?;
     let names = search.variable_names();
@@ -616,21 +613,20 @@ pub fn run_design_search(
     // Resume: every cached point of this search's family becomes history the optimiser reuses.
     let previous = evaluator.cached_history()?;
     let config = search.surrogate_config();
-    let mut objective = SearchObjective::new(&evaluator, progress);
+    let mut objective = SearchObjective::new(&evaluator, observer);
     let result = minimise(&config, &mut objective, &previous)?;
     let mut new_evaluations = objective.new_runs;
-    let mut run =
-        |case: Case, progress: &mut dyn FnMut(SearchProgress)| -> Result<EvaluationRecord> {
-            let (record, fresh) = evaluator.evaluate(&case, progress)?;
-            new_evaluations += usize::from(fresh);
-            Ok(record)
-        };
+    let mut run = |case: Case, observer: &mut SearchObserver<'_>| -> Result<EvaluationRecord> {
+        let (record, fresh) = evaluator.evaluate(&case, observer)?;
+        new_evaluations += usize::from(fresh);
+        Ok(record)
+    };
 
     let mut history = Vec::with_capacity(result.history.len());
     for e in &result.history {
         let record = run(
             evaluator.point_case(&e.x, 0.0, &format!("{:?} {}", e.role, e.index))?,
-            progress,
+            observer,
         )?;
         history.push(HistoryRow {
             index: e.index,
@@ -640,7 +636,7 @@ pub fn run_design_search(
         });
     }
     let best_x = search.snapped(&result.surrogate_optimum);
-    let best_record = run(evaluator.point_case(&best_x, 0.0, "best")?, progress)?;
+    let best_record = run(evaluator.point_case(&best_x, 0.0, "best")?, observer)?;
     let best = evaluator.report(&best_record, "best");
     let best_observed = history
         .get(result.best_observed.index)
@@ -662,7 +658,7 @@ pub fn run_design_search(
         for r in 0..=f.centre_repeats {
             let offset = diameter * r as f64 / (f.centre_repeats + 1) as f64;
             let label = format!("centre repeat {r}");
-            let record = run(evaluator.point_case(&centre, offset, &label)?, progress)?;
+            let record = run(evaluator.point_case(&centre, offset, &label)?, observer)?;
             let report = evaluator.report(&record, &label);
             noise_samples.push(report.objective_n);
             extra.push(("noise".to_string(), record.lateral_offset_mm, report));
@@ -674,7 +670,7 @@ pub fn run_design_search(
         Some(x) => evaluator.point_case(&x, 0.0, "base")?,
         None => evaluator.design_case(&search.base, "base"),
     };
-    let base = evaluator.report(&run(base_case, progress)?, "base");
+    let base = evaluator.report(&run(base_case, observer)?, "base");
     extra.push(("base".to_string(), 0.0, base.clone()));
     let mut baselines = BTreeMap::new();
     for (name, design) in &search.baselines {
@@ -682,7 +678,7 @@ pub fn run_design_search(
             Some(x) => evaluator.point_case(&x, 0.0, name)?,
             None => evaluator.design_case(design, name),
         };
-        let report = evaluator.report(&run(case, progress)?, name);
+        let report = evaluator.report(&run(case, observer)?, name);
         extra.push(("baseline".to_string(), 0.0, report.clone()));
         baselines.insert(name.clone(), report);
     }

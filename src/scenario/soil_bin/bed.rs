@@ -99,7 +99,7 @@ pub fn prepared_bed(
     spec: &BinSpec,
     seed: u64,
     dir: &Path,
-    mut observer: impl Observer,
+    mut observer: impl Observer<Event>,
 ) -> Result<Bed> {
     let path = Bed::cache_path(dir, &spec.name, seed);
     if path.exists() {
@@ -156,7 +156,7 @@ pub fn prepare_bed(
     spec: &BinSpec,
     seed: u64,
     checkpoint: Option<&Path>,
-    mut observer: impl Observer,
+    mut observer: impl Observer<Event>,
 ) -> Result<Bed> {
     let model = bed_model(spec)?;
     let bands = spec.layer_bands();
@@ -368,7 +368,12 @@ pub fn settling(t: f64, t_end: f64, ke_per_particle: f64) -> Event {
 
 /// Runs until the kinetic energy per particle is that of 5 mm/s (after at least `min_t`)
 /// or for `max_t`.
-fn settle(sim: &mut Simulation, max_t: f64, min_t: f64, observer: &mut dyn Observer) -> Result<()> {
+fn settle(
+    sim: &mut Simulation,
+    max_t: f64,
+    min_t: f64,
+    observer: &mut dyn Observer<Event>,
+) -> Result<()> {
     let n = sim.particles().len().max(1) as f64;
     let mass = sim.particles().mass.iter().sum::<f64>() / n;
     let ke_rest = 0.5 * mass * 0.005f64.powi(2) * n;
@@ -399,7 +404,7 @@ fn compact_layer(
     speed: f64,
     steel: usize,
     (lubricated, materials): (&MaterialSet, &MaterialSet),
-    observer: &mut dyn Observer,
+    observer: &mut dyn Observer<Event>,
 ) -> Result<f64> {
     let layer_mass: f64 = (0..sim.particles().len())
         .filter(|&i| layer_of(sim.particles().tag[i]) as usize == k)

@@ -10,6 +10,7 @@ use crate::dem::mesh::{TriMesh, Vec3};
 use crate::dem::simulation::Simulation;
 use crate::dem::surface::{Motion, MovingMesh};
 use crate::error::{Error, Result};
+use crate::observe::Observer;
 use crate::stats::batch_means;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -224,16 +225,19 @@ pub struct TillOutcome {
     pub warnings: Vec<String>,
 }
 
-/// Observer of a pass: progress and periodic VTK output.
-pub trait PassObserver {
-    /// Called after every save interval.
-    fn sample(&mut self, sim: &Simulation, sample: &ForceSample, t_end: f64);
-}
-
-impl<F: FnMut(&Simulation, &ForceSample, f64)> PassObserver for F {
-    fn sample(&mut self, sim: &Simulation, sample: &ForceSample, t_end: f64) {
-        self(sim, sample, t_end)
-    }
+/// What a tool pass reports while it runs, to an [`Observer`].
+#[derive(Clone, Copy)]
+pub enum PassEvent<'a> {
+    /// A force sample was recorded (every save interval); the simulation is there for
+    /// pictures (the CLI writes its VTK series from it).
+    Sample {
+        /// The pass's simulation at the sample.
+        sim: &'a Simulation,
+        /// The sample just recorded.
+        sample: &'a ForceSample,
+        /// When the pass ends, s of simulated time.
+        t_end: f64,
+    },
 }
 
 /// Where the tool sits and how far it goes.
@@ -309,6 +313,7 @@ fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<K
 }
 
 /// Runs (or resumes) a tool pass. `resume` is where the pass checkpoints; `None` disables it.
+/// `observer` receives a [`PassEvent`] after every save interval.
 pub fn run_tool_pass(
     bed: &Bed,
     design_name: &str,
@@ -316,7 +321,7 @@ pub fn run_tool_pass(
     working_depth_m: f64,
     speed_kmh: f64,
     resume: Option<&Path>,
-    observer: &mut dyn PassObserver,
+    mut observer: impl for<'s> Observer<PassEvent<'s>>,
 ) -> Result<TillOutcome> {
     let k = kinematics(bed, mesh, working_depth_m, speed_kmh)?;
     let inputs = pass_inputs(bed, design_name, mesh, working_depth_m, speed_kmh);
@@ -401,7 +406,11 @@ pub fn run_tool_pass(
             tool_x_m: m.torque_reference.x,
         };
         state.samples.push(sample);
-        observer.sample(&state.sim, &sample, k.t_end);
+        observer.observe(PassEvent::Sample {
+            sim: &state.sim,
+            sample: &sample,
+            t_end: k.t_end,
+        });
         if let Some(path) = resume
             && state.samples.len() % steps_per_checkpoint == 0
             && state.samples.len() < total_samples

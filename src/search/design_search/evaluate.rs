@@ -1,12 +1,11 @@
 //! Evaluating one design on the shared bed, with the on-disk cache of finished evaluations.
 
-use super::{DesignSearch, EvaluatedDesign, SearchProgress};
+use super::{DesignSearch, EvaluatedDesign, SearchEvent, SearchObserver};
 use crate::dem::mesh::Vec3;
-use crate::dem::simulation::Simulation;
 use crate::design::{Design, DesignVariable, build_mesh};
 use crate::error::{Error, Result};
 use crate::scenario::soil_bin::bed::Bed;
-use crate::scenario::soil_bin::tool_pass::{ForceSample, run_tool_pass};
+use crate::scenario::soil_bin::tool_pass::{PassEvent, run_tool_pass};
 use crate::search::surrogate::{BatchObjective, Evaluation, Role};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::cell::RefCell;
@@ -265,7 +264,7 @@ impl<'a> Evaluator<'a> {
     pub(super) fn evaluate(
         &self,
         case: &Case,
-        progress: &mut dyn FnMut(SearchProgress),
+        observer: &mut SearchObserver<'_>,
     ) -> Result<(EvaluationRecord, bool)> {
         if let Some(r) = self.memo.borrow().get(&case.key) {
             return Ok((r.clone(), false));
@@ -301,7 +300,7 @@ impl<'a> Evaluator<'a> {
             .filter(|s| !record.passes.iter().any(|p| p.speed_kmh == *s))
             .collect();
         let fresh = !missing.is_empty();
-        progress(SearchProgress::Start {
+        observer.observe(SearchEvent::Start {
             label: &case.label,
             cached: !fresh,
         });
@@ -311,13 +310,12 @@ impl<'a> Evaluator<'a> {
             let depth = case.design.working_depth_m();
             for speed in missing {
                 let resume = self.running.join(format!("{}-{speed}.state", case.key));
-                let mut observer = |_: &Simulation, s: &ForceSample, t_end: f64| {
-                    progress(SearchProgress::Pass {
+                let pass_observer = |event: PassEvent<'_>| {
+                    observer.observe(SearchEvent::Pass {
                         label: &case.label,
                         speed_kmh: speed,
-                        fraction: s.t_s / t_end,
-                        draft_n: -s.force_n[0],
-                    });
+                        event,
+                    })
                 };
                 let outcome = run_tool_pass(
                     self.bed,
@@ -326,7 +324,7 @@ impl<'a> Evaluator<'a> {
                     depth,
                     speed,
                     Some(&resume),
-                    &mut observer,
+                    pass_observer,
                 )
                 .map_err(|e| Error::Input {
                     file: format!("design search \"{}\"", self.search.file.name),
@@ -350,7 +348,7 @@ impl<'a> Evaluator<'a> {
                 std::fs::write(&path, text + "\n").map_err(|e| Error::io(&path, e))?;
             }
         }
-        progress(SearchProgress::Done {
+        observer.observe(SearchEvent::Done {
             label: &case.label,
             objective_n: self.objective(&record),
         });
@@ -455,19 +453,16 @@ impl<'a> Evaluator<'a> {
 /// The optimiser's objective: the search's objective at each point of a batch, in order.
 pub(super) struct SearchObjective<'e, 'a, 'p> {
     evaluator: &'e Evaluator<'a>,
-    progress: &'p mut dyn FnMut(SearchProgress),
+    observer: &'p mut SearchObserver<'p>,
     /// Tool-pass evaluations run so far.
     pub(super) new_runs: usize,
 }
 
 impl<'e, 'a, 'p> SearchObjective<'e, 'a, 'p> {
-    pub(super) fn new(
-        evaluator: &'e Evaluator<'a>,
-        progress: &'p mut dyn FnMut(SearchProgress),
-    ) -> Self {
+    pub(super) fn new(evaluator: &'e Evaluator<'a>, observer: &'p mut SearchObserver<'p>) -> Self {
         SearchObjective {
             evaluator,
-            progress,
+            observer,
             new_runs: 0,
         }
     }
@@ -479,7 +474,7 @@ impl BatchObjective for SearchObjective<'_, '_, '_> {
             .iter()
             .map(|x| {
                 let case = self.evaluator.point_case(x, 0.0, "candidate")?;
-                let (record, fresh) = self.evaluator.evaluate(&case, self.progress)?;
+                let (record, fresh) = self.evaluator.evaluate(&case, self.observer)?;
                 self.new_runs += usize::from(fresh);
                 Ok(self.evaluator.objective(&record))
             })
