@@ -17,13 +17,14 @@ use crate::calibration::pipeline::AngleOfRepose;
 use crate::calibration::regression::{Fit, fit, quadratic_terms};
 use crate::calibration::spec::Response;
 use crate::error::{Error, Result};
+use crate::observe::Observer;
 use crate::soil::{PARAMETERS, SoilModel};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError};
 
 /// One measured response of a layer: its repeats, or a mean with its standard error.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -353,7 +354,7 @@ pub struct JointLayerResult {
     pub warnings: Vec<String>,
 }
 
-/// Progress of a layer's batch of runs.
+/// Progress of a layer's batch of runs: the joint calibration's event, to an [`Observer`].
 #[derive(Debug, Clone, Copy)]
 pub struct JointProgress {
     /// Runs finished (cached included).
@@ -378,13 +379,15 @@ pub fn full_factorial(k: usize, levels: usize) -> Vec<Vec<f64>> {
 }
 
 /// Calibrates `layer` of `model`: `scenario(response)` gives the virtual test of each response.
+/// `observer` receives a [`JointProgress`] as each run finishes (one at a time, though the runs
+/// go in parallel).
 pub fn calibrate_layer(
     spec: &JointSpec,
     model: &SoilModel,
     layer_name: &str,
     scenario: &(dyn Fn(Response) -> Result<Box<dyn AngleOfRepose + Sync>> + Sync),
     cache: &RunCache,
-    progress: &(dyn Fn(JointProgress) + Sync),
+    observer: impl Observer<JointProgress> + Send,
 ) -> Result<JointLayerResult> {
     let source = "joint calibration";
     let layer = model.layer_index(layer_name)?;
@@ -444,15 +447,20 @@ pub fn calibrate_layer(
     }
     let done = AtomicUsize::new(0);
     let total = jobs.len();
-    progress(JointProgress { done: 0, total });
+    let observer = Mutex::new(observer);
+    let lock = || observer.lock().unwrap_or_else(PoisonError::into_inner);
+    lock().observe(JointProgress { done: 0, total });
     let runs: Vec<JointRun> = jobs
         .par_iter()
         .map(|(t, p, coded, real, seed)| {
             let r = run_one(*t, real, *seed);
-            progress(JointProgress {
+            // Counted under the lock, so the reports come in order.
+            let mut observer = lock();
+            observer.observe(JointProgress {
                 done: done.fetch_add(1, Ordering::Relaxed) + 1,
                 total,
             });
+            drop(observer);
             JointRun {
                 response: targets[*t].response,
                 point: *p,
@@ -900,7 +908,7 @@ mod tests {
             "plough_layer",
             &scenario,
             &RunCache::disabled(),
-            &|_| {},
+            |_| {},
         )
         .unwrap()
     }

@@ -16,12 +16,13 @@ use crate::calibration::inverse::{InverseOutcome, Reference, solve_inverse};
 use crate::calibration::regression::{Fit, Term, fit, linear_terms, quadratic_terms};
 use crate::calibration::spec::{CalibrationSetup, DesignSpec, FactorSpec};
 use crate::error::{Error, Result};
+use crate::observe::Observer;
 use crate::soil::SoilModel;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError};
 
 /// Verification seeds start this far above the design's seeds, so they are fresh runs.
 const VERIFICATION_SEED_OFFSET: u64 = 1_000_000;
@@ -49,7 +50,7 @@ pub enum Stage {
     Verification,
 }
 
-/// Progress of a batch of runs.
+/// Progress of a batch of runs: the calibration's event, to an [`Observer`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Progress {
     /// Stage.
@@ -256,12 +257,13 @@ pub struct CalibrationReport {
     pub warnings: Vec<String>,
 }
 
-/// Runs the calibration described by `setup` on `scenario`.
+/// Runs the calibration described by `setup` on `scenario`. `observer` receives a [`Progress`]
+/// as each run of a batch finishes (one at a time, though the runs go in parallel).
 pub fn calibrate(
     setup: &CalibrationSetup,
     scenario: &(impl AngleOfRepose + Sync),
     cache: &RunCache,
-    progress: impl Fn(&Progress) + Sync,
+    observer: impl Observer<Progress> + Send,
 ) -> Result<CalibrationReport> {
     let spec = &setup.spec;
     let factors = spec.design_factors();
@@ -276,7 +278,7 @@ pub fn calibrate(
         warnings: Mutex::new(Vec::new()),
         evaluated: AtomicUsize::new(0),
         cached: AtomicUsize::new(0),
-        progress: &progress,
+        observer: Mutex::new(observer),
     };
     let spr = spec.seeds_per_run as u64;
     let seed_of = |run: usize, repeat: usize| {
@@ -635,10 +637,11 @@ struct Runner<'a, S, P> {
     warnings: Mutex<Vec<String>>,
     evaluated: AtomicUsize,
     cached: AtomicUsize,
-    progress: &'a P,
+    /// Behind a lock: the runs of a batch finish on rayon's threads.
+    observer: Mutex<P>,
 }
 
-impl<S: AngleOfRepose + Sync, P: Fn(&Progress) + Sync> Runner<'_, S, P> {
+impl<S: AngleOfRepose + Sync, P: Observer<Progress> + Send> Runner<'_, S, P> {
     fn warn(&self, w: String) {
         self.warnings
             .lock()
@@ -680,7 +683,8 @@ impl<S: AngleOfRepose + Sync, P: Fn(&Progress) + Sync> Runner<'_, S, P> {
         let done = AtomicUsize::new(0);
         let from_cache = AtomicUsize::new(0);
         let total = batch.len();
-        (self.progress)(&Progress {
+        let lock = || self.observer.lock().unwrap_or_else(PoisonError::into_inner);
+        lock().observe(Progress {
             stage,
             done: 0,
             total,
@@ -690,10 +694,12 @@ impl<S: AngleOfRepose + Sync, P: Fn(&Progress) + Sync> Runner<'_, S, P> {
             .par_iter()
             .map(|(real, seed)| {
                 let r = self.run_one(real, *seed);
+                // Counted under the lock, so the reports come in order.
+                let mut observer = lock();
                 if matches!(r, Ok((_, true))) {
                     from_cache.fetch_add(1, Ordering::Relaxed);
                 }
-                (self.progress)(&Progress {
+                observer.observe(Progress {
                     stage,
                     done: done.fetch_add(1, Ordering::Relaxed) + 1,
                     total,
@@ -708,7 +714,7 @@ impl<S: AngleOfRepose + Sync, P: Fn(&Progress) + Sync> Runner<'_, S, P> {
 /// Steps from the design centre along the screening model's main effects (significant ones;
 /// all when none is) until the mean angle crosses `target`.
 #[allow(clippy::too_many_arguments)] // the path's natural inputs; a struct would only rename them
-fn steepest_ascent<S: AngleOfRepose + Sync, P: Fn(&Progress) + Sync>(
+fn steepest_ascent<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
     runner: &Runner<'_, S, P>,
     factors: &[Factor],
     screening: &Fit,

@@ -8,6 +8,7 @@ use super::layers::{OneFactor, one_factor_spec};
 use super::pipeline::{AngleOfRepose, CalibrationReport, Progress, calibrate};
 use super::spec::{CalibrationSetup, MeasuredAngle, Response};
 use crate::error::{Error, Result};
+use crate::observe::Observer;
 use crate::soil::SoilModel;
 use rayon::prelude::*;
 use std::path::PathBuf;
@@ -105,14 +106,14 @@ impl RoundTrip {
         Ok(())
     }
 
-    /// The round trip of layer `layer` of `model`; `progress` as [`calibrate`]'s.
+    /// The round trip of layer `layer` of `model`; `observer` as [`calibrate`]'s.
     pub fn check_layer(
         &self,
         model: &SoilModel,
         layer: usize,
         scenario: &(impl AngleOfRepose + Sync),
         cache: &RunCache,
-        progress: impl Fn(&Progress) + Sync,
+        observer: impl Observer<Progress> + Send,
     ) -> Result<LayerCheck> {
         self.validate()?;
         let l = &model.layers[layer];
@@ -149,7 +150,7 @@ impl RoundTrip {
         spec.particle_radius_mm = self.radius_mm;
         let setup =
             CalibrationSetup::new(spec, model.clone(), &format!("table1 --check ({})", l.name))?;
-        let report = calibrate(&setup, scenario, cache, progress)?;
+        let report = calibrate(&setup, scenario, cache, observer)?;
         let recovered = report
             .solution
             .values

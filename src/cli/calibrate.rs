@@ -108,8 +108,8 @@ pub fn run_with_progress(
 ) -> anyhow::Result<CalibrationReport> {
     let pb = super::progress_bar(1, "funnel tests");
     let layer = setup.spec.layer.clone();
-    let report = calibrate(setup, scenario, cache, |p: &Progress| {
-        show_progress(&pb, &layer, p)
+    let report = calibrate(setup, scenario, cache, |p: Progress| {
+        show_progress(&pb, &layer, &p)
     })
     .with_context(|| format!("calibrating {} from {}", setup.spec.layer, setup.source))?;
     pb.finish_and_clear();
@@ -321,7 +321,7 @@ fn run_joint(a: &CalibrateArgs, spec: &JointSpec, model: &SoilModel) -> anyhow::
             pb.set_length(p.total as u64);
             pb.set_position(p.done as u64);
         };
-        let r = calibrate_layer(spec, model, name, &scenario, &cache, &progress)
+        let r = calibrate_layer(spec, model, name, &scenario, &cache, progress)
             .with_context(|| format!("joint calibration of layer {name}"))?;
         pb.finish_and_clear();
         let dir = out.join(name);

@@ -186,8 +186,8 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
         );
         let pb = super::progress_bar(1, "funnel tests");
         let check = trip
-            .check_layer(&model, layer, &scenario, &cache, |p: &Progress| {
-                show_progress(&pb, &l.name, p)
+            .check_layer(&model, layer, &scenario, &cache, |p: Progress| {
+                show_progress(&pb, &l.name, &p)
             })
             .with_context(|| format!("round trip of {}", l.name))?;
         pb.finish_and_clear();
