@@ -7,7 +7,9 @@ use subsoil::io::vtk::{DataArray, write_mesh_vtp, write_points_vtp};
 use subsoil::io::write_atomic;
 use subsoil::scenario::repose::foreign::{ForeignHeapResult, measure_funnel_heap, read_particles};
 use subsoil::scenario::repose::silhouette::{Heap, plot_profile};
-use subsoil::scenario::repose::{HeapTest, HeapTestResult, HeapTestSpec, TestKind, summarise};
+use subsoil::scenario::repose::{
+    HeapTest, HeapTestResult, HeapTestSpec, Progress, TestKind, summarise,
+};
 use subsoil::soil::SoilModel;
 
 /// Which test, on the command line.
@@ -121,7 +123,7 @@ pub fn run(a: ReposeArgs) -> anyhow::Result<()> {
         let limit_ms = (spec.time_limit_s * 1e3).ceil() as u64;
         let pb = super::progress_bar(limit_ms, "ms simulated");
         let result = test
-            .run(|p| {
+            .run(|p: Progress| {
                 pb.set_position((p.time_s * 1e3) as u64);
                 pb.set_message(format!(
                     "seed {seed} {:?}: {}/{} fed, KE {:.1e} mgd",

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use std::path::PathBuf;
 use subsoil::scenario::shear_box::{
-    ShearBoxSpec, plot_mohr_coulomb, plot_shear_curves, shear_test, write_curves_csv,
+    ShearBoxSpec, ShearProgress, plot_mohr_coulomb, plot_shear_curves, shear_test, write_curves_csv,
 };
 use subsoil::soil::SoilModel;
 
@@ -56,7 +56,7 @@ pub fn run(a: ShearArgs) -> anyhow::Result<()> {
         &spec,
         a.radius_mm.map(|r| r * 1e-3),
         a.seed,
-        |p| {
+        |p: ShearProgress| {
             pb.set_position((p.fraction * 1000.0) as u64);
             pb.set_message(p.stage);
         },

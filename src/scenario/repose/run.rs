@@ -24,6 +24,7 @@ use crate::dem::mesh::{TriMesh, Vec3};
 use crate::dem::simulation::{SimConfig, Simulation, time_step_from_fraction};
 use crate::dem::surface::{Motion, MovingMesh};
 use crate::error::{Error, Result};
+use crate::observe::Observer;
 use crate::scenario::feed::{FeedReport, FeedSpec, MeteredFeed};
 use crate::soil::SoilModel;
 use serde::Serialize;
@@ -68,7 +69,7 @@ pub enum Phase {
     Rest,
 }
 
-/// One progress report (every check interval).
+/// One progress report (every check interval): the heap test's event, to an [`Observer`].
 #[derive(Debug, Clone, Copy)]
 pub struct Progress {
     /// Phase.
@@ -204,8 +205,8 @@ impl Boundary {
 }
 
 impl HeapTest {
-    /// Runs the test; `progress` is called every check interval.
-    pub fn run(&self, mut progress: impl FnMut(&Progress)) -> Result<HeapTestResult> {
+    /// Runs the test; `observer` receives a [`Progress`] every check interval.
+    pub fn run(&self, mut observer: impl Observer<Progress>) -> Result<HeapTestResult> {
         let spec = &self.spec;
         spec.validate("heap test")?;
         let model = &self.model;
@@ -349,7 +350,7 @@ impl HeapTest {
             }
             let n = sim.particles().len().max(1);
             ke_ratio = sim.particles().kinetic_energy() / n as f64 / unit_weight;
-            progress(&Progress {
+            observer.observe(Progress {
                 phase,
                 time_s: sim.time(),
                 time_limit_s: spec.time_limit_s,

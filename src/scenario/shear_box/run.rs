@@ -6,6 +6,7 @@ use crate::dem::mesh::{TriMesh, Vec3};
 use crate::dem::simulation::{SimConfig, Simulation, time_step_from_fraction};
 use crate::dem::surface::{Motion, MovingMesh, PlaneWall};
 use crate::error::{Error, Result};
+use crate::observe::Observer;
 use crate::scenario::packing::{fill_random, mean_sphere_volume};
 use crate::soil::SoilModel;
 use rand::SeedableRng;
@@ -40,7 +41,7 @@ const LOWER: usize = 0;
 const FRAME: usize = 1;
 const LID: usize = 2;
 
-/// Where a test stands, for progress bars.
+/// Where a test stands, for progress bars: the shear test's event, to an [`Observer`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ShearProgress {
     /// Fraction of the whole test done, in [0, 1].
@@ -174,15 +175,15 @@ struct Sample {
 
 /// Runs the direct-shear test of layer `layer` of `model` (see the module docs): one fill,
 /// then each normal stress of `spec` consolidated and sheared from its own copy, in parallel;
-/// peak and residual lines fitted. `radius_m` overrides the layer's radius; `progress` is
-/// called as the test goes (from the worker threads, one at a time).
+/// peak and residual lines fitted. `radius_m` overrides the layer's radius; `observer` receives
+/// a [`ShearProgress`] as the test goes (from the worker threads, one at a time).
 pub fn shear_test(
     model: &SoilModel,
     layer: usize,
     spec: &ShearBoxSpec,
     radius_m: Option<f64>,
     seed: u64,
-    progress: impl FnMut(ShearProgress) + Send,
+    observer: impl Observer<ShearProgress> + Send,
 ) -> Result<ShearResult> {
     spec.validate("shear box settings")?;
     let soil = model.layers.get(layer).ok_or_else(|| Error::Input {
@@ -203,7 +204,7 @@ pub fn shear_test(
     let start = Instant::now();
     let n = spec.normal_stresses_kpa.len();
     let parts = (n + 1) as f64;
-    let progress = Mutex::new(progress);
+    let observer = Mutex::new(observer);
     let done = Mutex::new(vec![0.0; n + 1]);
     let report = |part: usize, f: f64, stage: String| {
         let fraction = {
@@ -211,8 +212,8 @@ pub fn shear_test(
             d[part] = f.clamp(0.0, 1.0);
             d.iter().sum::<f64>() / parts
         };
-        let mut p = progress.lock().unwrap_or_else(|e| e.into_inner());
-        (*p)(ShearProgress { fraction, stage });
+        let mut o = observer.lock().unwrap_or_else(|e| e.into_inner());
+        o.observe(ShearProgress { fraction, stage });
     };
 
     let sample = prepare_sample(model, layer, spec, radius, seed, &mut |f| {
