@@ -6,7 +6,9 @@
 
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
-use subsoil::search::design_search::{DesignSearch, SearchOutcome, SearchPaths, run_design_search};
+use subsoil::search::design_search::{
+    DesignSearch, SearchEvent, SearchOutcome, SearchPaths, run_design_search,
+};
 
 use super::root;
 
@@ -68,7 +70,7 @@ fn run(path: &Path, out: &str) -> SearchOutcome {
         beds: super::bed_dir(),
         out: scratch().join(out),
     };
-    run_design_search(&search, &paths, &mut |_| {}).unwrap()
+    run_design_search(&search, &paths, |_: SearchEvent<'_>| {}).unwrap()
 }
 
 #[test]
