@@ -73,14 +73,12 @@ fn to_value<T: Serialize>(v: &T) -> Result<serde_json::Value> {
     })
 }
 
-/// 64-bit FNV-1a: stable across Rust versions and platforms (std's hasher is not promised to be).
+/// A stable fingerprint of `text` ([`crate::dem::Fingerprint`], FNV-1a: the same across Rust
+/// versions and platforms, which std's hasher is not promised to be).
 fn fnv1a64(text: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
+    let mut h = crate::dem::Fingerprint::default();
+    h.bytes(text.as_bytes());
+    h.value()
 }
 
 /// One cache file.

@@ -69,9 +69,8 @@ impl Target {
             return (m, se * se);
         }
         let n = self.repeats.len() as f64;
-        let m = self.repeats.iter().sum::<f64>() / n;
-        let var = self.repeats.iter().map(|a| (a - m).powi(2)).sum::<f64>() / (n - 1.0);
-        (m, var / n)
+        let m = crate::stats::mean(&self.repeats);
+        (m, crate::stats::sample_variance(&self.repeats, m) / n)
     }
 }
 

@@ -618,10 +618,9 @@ fn named(names: &[String], values: &[f64]) -> BTreeMap<String, f64> {
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
+    let mean = crate::stats::mean(v);
     let var = if v.len() > 1 {
-        v.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (n - 1.0)
+        crate::stats::sample_variance(v, mean)
     } else {
         0.0
     };

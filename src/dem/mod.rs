@@ -85,3 +85,21 @@ pub(crate) const PACK4: [[i32; 4]; 16] = {
     }
     t
 };
+
+#[cfg(test)]
+mod tests {
+    use super::Fingerprint;
+
+    #[test]
+    fn the_fingerprint_is_64_bit_fnv_1a() {
+        // Published FNV-1a test vectors: cache file names and pass keys on disk depend on them.
+        let of = |s: &str| {
+            let mut h = Fingerprint::default();
+            h.bytes(s.as_bytes());
+            h.value()
+        };
+        assert_eq!(of(""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(of("a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(of("foobar"), 0x8594_4171_f739_67e8);
+    }
+}

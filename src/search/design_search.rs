@@ -733,7 +733,5 @@ pub fn run_design_search(
 
 /// Sample standard deviation (n − 1).
 fn sample_sd(v: &[f64]) -> f64 {
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    crate::stats::mean_sd(v).1
 }

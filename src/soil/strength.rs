@@ -272,8 +272,8 @@ impl SoilStrength {
                 let mut v: Vec<f64> = outputs.iter().map(|o| o[j]).collect();
                 v.sort_by(f64::total_cmp);
                 let n = v.len() as f64;
-                let mean = v.iter().sum::<f64>() / n;
-                let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+                let mean = crate::stats::mean(&v);
+                let var = crate::stats::sample_variance(&v, mean);
                 let q = |p: f64| {
                     let x = p * (n - 1.0);
                     let (i, f) = (x.floor() as usize, x - x.floor());

@@ -1,5 +1,5 @@
-//! Statistics for ranking designs (issue 20 §3): the standard error of an autocorrelated
-//! series' mean, the studentized range distribution, Tukey-type multiple comparisons with a
+//! Statistics: mean and sample sd (`describe`, for every caller), and for ranking designs the
+//! standard error of an autocorrelated series' mean, the studentized range distribution, Tukey-type multiple comparisons with a
 //! compact letter display, and the two-way analysis of variance.
 //!
 //! A leaf: it depends on nothing of ours but [`crate::error`]; statrs supplies the normal,
@@ -7,12 +7,14 @@
 
 pub mod anova;
 pub mod batch_means;
+pub mod describe;
 pub mod letters;
 pub mod studentized_range;
 pub mod tukey;
 
 pub use anova::{AnovaRow, TwoWayAnova, two_way_anova};
 pub use batch_means::{MeanSe, batch_means, integrated_autocorrelation_time};
+pub use describe::{mean, mean_sd, sample_variance};
 pub use letters::compact_letters;
 pub use studentized_range::{ptukey, qtukey};
 pub use tukey::{PairDifference, Pairwise, games_howell, tukey_hsd};

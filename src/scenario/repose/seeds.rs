@@ -35,11 +35,10 @@ pub fn mean_sd_ci95(values: &[f64]) -> (f64, f64, f64) {
     if n == 0 {
         return (f64::NAN, f64::NAN, f64::NAN);
     }
-    let mean = values.iter().sum::<f64>() / n as f64;
+    let (mean, sd) = crate::stats::mean_sd(values);
     if n < 2 {
         return (mean, f64::NAN, f64::NAN);
     }
-    let sd = (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
     let t = StudentsT::new(0.0, 1.0, (n - 1) as f64)
         .map(|d| d.inverse_cdf(0.975))
         .unwrap_or(f64::NAN);

@@ -192,8 +192,8 @@ pub fn steady_window(
 
     let w = &x[start..end];
     let count = w.len();
-    let mean = w.iter().sum::<f64>() / count as f64;
-    let var = w.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (count - 1) as f64;
+    let mean = crate::stats::mean(w);
+    let var = crate::stats::sample_variance(w, mean);
     let se = batch_means(w)?;
     Ok(SteadyWindow {
         t0_s: times_s[lo + start],

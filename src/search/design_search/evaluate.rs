@@ -137,12 +137,12 @@ pub(super) struct Case {
     lateral_offset_m: f64,
 }
 
-/// FNV-1a, 64 bits: a stable fingerprint (std's hasher may change between releases).
+/// A stable fingerprint of `text` ([`crate::dem::Fingerprint`]; std's hasher may change
+/// between releases).
 fn fingerprint(text: &str) -> String {
-    let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
-    });
-    format!("{h:016x}")
+    let mut h = crate::dem::Fingerprint::default();
+    h.bytes(text.as_bytes());
+    format!("{:016x}", h.value())
 }
 
 /// The design as JSON without its name and notes: equal strings, equal tools.
