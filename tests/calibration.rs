@@ -1,6 +1,6 @@
-//! The calibration pipeline (SPEC §5) on analytic fake scenarios (no DEM): it recovers known
-//! parameters, the run cache makes a repeat free and re-runs corrupt entries, bad input is refused
-//! naming the file and field, and `subsoil table1` prints every Table 1 field.
+//! The calibration pipeline (`docs/calibration.md`) on analytic fake scenarios (no DEM): it
+//! recovers known parameters, the run cache makes a repeat free and re-runs corrupt entries, bad
+//! input is refused naming the file and field, and `subsoil table1` prints every Table 1 field.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -1,6 +1,6 @@
-//! The virtual heap tests (SPEC §4) at coarse scale: a metered pour gives a cone whose angle rises
-//! with surface energy, static friction and rolling friction; the lifted cylinder gives a heap; bad
-//! input is a clear error.
+//! The virtual heap tests (`docs/repose.md`) at coarse scale: a metered pour gives a cone whose
+//! angle rises with surface energy, static friction and rolling friction; the lifted cylinder gives
+//! a heap; bad input is a clear error.
 //!
 //! Small setup: Table 1's 4 mm particles, 900 of them, the funnel of `calibration/funnel.json` with
 //! its orifice 15 d above the plate (a small heap needs a short fall to build), silhouette bins of

@@ -1,6 +1,6 @@
-//! The virtual direct-shear box (SPEC §4.4) at coarse scale: no cohesion without surface energy,
-//! cohesion that rises with it, a friction angle that rises with static friction, clear errors
-//! for bad settings, and the c–φ fit itself.
+//! The virtual direct-shear box (`docs/shear_box.md`) at coarse scale: no cohesion without surface
+//! energy, cohesion that rises with it, a friction angle that rises with static friction, clear
+//! errors for bad settings, and the c–φ fit itself.
 //!
 //! Coarse setup (the shipped file with a smaller box): 10 mm particles in a 12 × 12 × 5 diameter
 //! box (about 690 particles), sheared 1.2 diameters at 100 mm/s under 1, 5.5 and 10 kPa. One

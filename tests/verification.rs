@@ -1,4 +1,5 @@
-//! The whole verification suite (SPEC §3) must pass: every case asserts a number.
+//! The whole verification suite (`docs/physics.md#verification`) must pass: every case asserts a
+//! number.
 
 #[test]
 fn every_verification_case_passes() {

@@ -1,6 +1,6 @@
-//! Several factors from as many responses (SPEC §5): a layer's measured responses (say the funnel
-//! angle and the shear box's cohesion) calibrate as many factors (say γ and rolling friction)
-//! jointly, each factor with its 95 % interval.
+//! Several factors from as many responses (`docs/calibration.md`): a layer's measured responses
+//! (say the funnel angle and the shear box's cohesion) calibrate as many factors (say γ and rolling
+//! friction) jointly, each factor with its 95 % interval.
 //!
 //! Per layer: a full-factorial design (`levels`^k points over each factor's range), every response
 //! run at every point (`seeds_per_point` repeats, through the run cache), a quadratic response

@@ -1,6 +1,7 @@
-//! The calibration pipeline (SPEC §5), generic over the scenario: a problem "parameters → angle
-//! of repose" ([`AngleOfRepose`]) and the method around it (design, runs, response surface,
-//! ANOVA, inverse solve, verification), as argmin separates a cost function from its solver.
+//! The calibration pipeline (`docs/calibration.md`), generic over the scenario: a problem
+//! "parameters → angle of repose" ([`AngleOfRepose`]) and the method around it (design, runs,
+//! response surface, ANOVA, inverse solve, verification), as argmin separates a cost function from
+//! its solver.
 //!
 //! Every run is looked up in, and written to, a [`RunCache`]; the runs of one design go in
 //! parallel (rayon). A run that fails is recorded with its error and left out of the fit.

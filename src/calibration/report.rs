@@ -1,4 +1,4 @@
-//! Files of a calibration (SPEC §5 output), written into one folder
+//! Files of a calibration (`docs/calibration.md`), written into one folder
 //! (`results/calibration/<layer>/` by default):
 //! `design.csv`, `steepest_ascent.csv` (that design only), `anova.csv`, `coefficients.csv`,
 //! `anova.md`, `surface.png` (response surface over the two most significant factors, the others

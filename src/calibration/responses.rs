@@ -1,5 +1,5 @@
-//! The virtual tests as calibration responses: heap tests (SPEC §4: metered funnel or lifted
-//! cylinder) give an angle, the direct-shear box c or φ, each through [`AngleOfRepose`]
+//! The virtual tests as calibration responses: heap tests (`docs/repose.md`: metered funnel or
+//! lifted cylinder) give an angle, the direct-shear box c or φ, each through [`AngleOfRepose`]
 //! (the pipeline's "one run → one number" problem; the name is historical).
 
 use crate::calibration::pipeline::AngleOfRepose;
@@ -94,7 +94,8 @@ pub enum ShearQuantity {
     FrictionAngleDeg,
 }
 
-/// The virtual direct-shear box (SPEC §4.4) as a calibration response: c or φ of one layer.
+/// The virtual direct-shear box (`docs/shear_box.md`) as a calibration response: c or φ of one
+/// layer.
 #[derive(Debug, Clone)]
 pub struct ShearResponse {
     /// The box's settings (`calibration/shear_box.json`).

@@ -1,5 +1,6 @@
-//! The calibration input file `calibration/<layer>.json` (SPEC §5): which soil model and layer,
-//! the measured angle of repose, the factors and their ranges, the fixed parameters and the design.
+//! The calibration input file `calibration/<layer>.json` (`docs/calibration.md`): which soil model
+//! and layer, the measured angle of repose, the factors and their ranges, the fixed parameters and
+//! the design.
 //!
 //! [`CalibrationSpec`] is the file as written; [`CalibrationSetup`] is the file resolved against
 //! its soil model (layer found, fixed parameters and the particle-radius override applied), which

@@ -1,4 +1,4 @@
-//! `subsoil calibrate`: calibrate one soil layer from its calibration file (SPEC §5).
+//! `subsoil calibrate`: calibrate one soil layer from its calibration file (`docs/calibration.md`).
 
 use anyhow::Context;
 use std::path::{Path, PathBuf};

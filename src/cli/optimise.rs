@@ -1,4 +1,4 @@
-//! `subsoil optimise`: the design search of a search file (SPEC §8).
+//! `subsoil optimise`: the design search of a search file (`docs/physics.md#design-search`).
 
 use anyhow::Context;
 use std::path::PathBuf;

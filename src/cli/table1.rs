@@ -1,6 +1,6 @@
-//! `subsoil table1`: print Table 1 (SPEC §1.2) from a material file, and `--check`: run the funnel
-//! test on each layer and show that calibrating the surface energy from those angles gives Table
-//! 1's value back.
+//! `subsoil table1`: print Table 1 (`docs/physics.md#soil-model`) from a material file, and
+//! `--check`: run the funnel test on each layer and show that calibrating the surface energy from
+//! those angles gives Table 1's value back.
 
 use super::calibrate::{ScenarioArgs, show_progress};
 use anyhow::Context;

@@ -126,7 +126,8 @@ pub fn damping_ratio(restitution: f64) -> f64 {
 }
 
 impl PairConstants {
-    /// Constants for materials `a`, `b` with coefficients `c` (SPEC §2.2).
+    /// Constants for materials `a`, `b` with coefficients `c`
+    /// (`docs/physics.md#pair-coefficients`).
     pub fn new(a: &Material, b: &Material, c: &PairCoefficients) -> Self {
         let (ea, eb) = (a.youngs_modulus(), b.youngs_modulus());
         let (na, nb) = (a.poisson_ratio, b.poisson_ratio);
@@ -234,7 +235,7 @@ impl MaterialSet {
     }
 }
 
-/// Rayleigh time step `T_R = π R √(ρ/G) / (0.1631 ν + 0.8766)` (SPEC §2.1).
+/// Rayleigh time step `T_R = π R √(ρ/G) / (0.1631 ν + 0.8766)` (`docs/physics.md#time-step`).
 pub fn rayleigh_time_step(radius: f64, m: &Material) -> f64 {
     std::f64::consts::PI * radius * (m.density / m.shear_modulus).sqrt()
         / (0.1631 * m.poisson_ratio + 0.8766)

@@ -1,4 +1,4 @@
-//! The badger-claw cutting edge (SPEC §1.1) and its mapping onto the shank.
+//! The badger-claw cutting edge (`docs/physics.md#tool-geometry`) and its mapping onto the shank.
 
 use nalgebra::Vector2;
 

@@ -1,4 +1,5 @@
-//! Tool geometry: design files (SPEC §6) → closed triangle meshes, summaries and drawings.
+//! Tool geometry: design files (`docs/physics.md#tool-geometry`) → closed triangle meshes,
+//! summaries and drawings.
 //!
 //! A parametric design is one family — curved shank, sweep tine, arc or badger-claw edge,
 //! optional grooves — which covers CSS, CBSH and CBSA; a user tool is an STL file with a unit

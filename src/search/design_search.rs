@@ -1,6 +1,6 @@
-//! Design search (SPEC §8): the groove angle step, groove spacing and edge-curve scaling of a
-//! base design tuned for the lowest simulated draft, with the [`surrogate`](super::surrogate)
-//! optimiser around soil-bin tool passes.
+//! Design search (`docs/physics.md#design-search`): the groove angle step, groove spacing and
+//! edge-curve scaling of a base design tuned for the lowest simulated draft, with the
+//! [`surrogate`](super::surrogate) optimiser around soil-bin tool passes.
 //!
 //! - One search file (`designs/search.json`) says what to vary, within which bounds, at which
 //!   speeds, on which bed, with which budget; millimetres and km/h in the field names.

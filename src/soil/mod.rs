@@ -1,7 +1,7 @@
-//! The layered soil model (SPEC §1.2, Table 1) as data: soil layers, the tool steel, and the
-//! rule for pairs between layers. Turns into a DEM `MaterialSet`; scenarios use it, the DEM
-//! core does not know it. Beside it, the soil as continuum mechanics sees it: layer strengths
-//! ([`strength`]) and the analytic soil–tool force model built on them ([`tool_force`]).
+//! The layered soil model (Table 1, `docs/physics.md#soil-model`) as data: soil layers, the tool
+//! steel, and the rule for pairs between layers. Turns into a DEM `MaterialSet`; scenarios use it,
+//! the DEM core does not know it. Beside it, the soil as continuum mechanics sees it: layer
+//! strengths ([`strength`]) and the analytic soil–tool force model built on them ([`tool_force`]).
 
 pub mod strength;
 pub mod tool_force;

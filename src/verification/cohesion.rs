@@ -1,4 +1,4 @@
-//! JKR cohesion checks (SPEC §2.4): the regression table, pull-off, and γ = 0 ≡ Hertz.
+//! JKR cohesion checks (`docs/physics.md#jkr`): the regression table, pull-off, and γ = 0 ≡ Hertz.
 
 use super::CaseResult;
 use crate::dem::contact::{self, ContactGeometry, hertz, jkr};

@@ -1,6 +1,6 @@
-//! The verification suite (SPEC §3): single-impact benchmarks of Chung & Ooi (2011), the
-//! JKR regression table, and conservation / statics checks. Each case returns expected vs
-//! got; `subsoil verify` prints them and the tests assert them.
+//! The verification suite (`docs/physics.md#verification`): single-impact benchmarks of Chung & Ooi
+//! (2011), the JKR regression table, and conservation / statics checks. Each case returns expected
+//! vs got; `subsoil verify` prints them and the tests assert them.
 
 mod cohesion;
 mod impacts;

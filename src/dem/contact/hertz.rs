@@ -1,4 +1,5 @@
-//! Hertz normal contact with EDEM's viscous damping (SPEC §2.3).
+//! Hertz normal contact with EDEM's viscous damping
+//! (`docs/physics.md#hertz-normal-force-and-damping`).
 
 /// Contact radius `a = √(R* δ)` of a Hertz contact with overlap `delta` > 0.
 #[inline]

@@ -1,4 +1,4 @@
-//! EDEM's non-hysteretic JKR cohesion (SPEC §2.4).
+//! EDEM's non-hysteretic JKR cohesion (`docs/physics.md#jkr-cohesion`).
 //!
 //! `F = −4 √(π γ E*) a^{3/2} + 4 E* a³ / (3 R*)`, `δ = a²/R* − √(4 π γ a / E*)`, the same
 //! curve on loading and unloading, attractive across a small gap down to the cut-off δ_c.
@@ -116,7 +116,8 @@ fn cbrt_normal(x: f64) -> f64 {
     y
 }
 
-/// SPEC §2.4 regression values (δ, a, F) for E* = 1e7 Pa, R* = 2.5e-3 m, γ = 0.1 J/m².
+/// Regression values (δ, a, F) for E* = 1e7 Pa, R* = 2.5e-3 m, γ = 0.1 J/m²
+/// (`docs/physics.md#jkr`).
 pub const REGRESSION_TABLE: [(f64, f64, f64); 6] = [
     (1e-5, 1.93177e-4, 1.9412e-2),
     (1e-6, 1.08265e-4, -1.2187e-3),

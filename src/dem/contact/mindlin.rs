@@ -1,4 +1,5 @@
-//! Mindlin no-slip tangential spring with history and a Coulomb limit (SPEC §2.3).
+//! Mindlin no-slip tangential spring with history and a Coulomb limit
+//! (`docs/physics.md#mindlin-tangential-force`).
 
 use crate::dem::mesh::Vec3;
 

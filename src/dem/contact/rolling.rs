@@ -1,5 +1,6 @@
-//! Rolling friction: a constant directional torque `μ_r F_n R` (SPEC §2.5), against one of two
-//! directions (the model's slot in the contact composition, chosen per run):
+//! Rolling friction: a constant directional torque `μ_r F_n R`
+//! (`docs/physics.md#rolling-friction`), against one of two directions (the model's slot in the
+//! contact composition, chosen per run):
 //!
 //! - [`RollingModel::OwnSpin`], EDEM's "standard" model and our default: each particle's torque
 //!   opposes its *own* angular velocity, at every contact.

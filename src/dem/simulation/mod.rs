@@ -69,7 +69,7 @@ impl SimConfig {
 }
 
 /// Time step as `fraction` of the Rayleigh step of the smallest particle of each material
-/// (SPEC §2.1); refuses fractions outside [1 %, 40 %].
+/// (`docs/physics.md#time-step`); refuses fractions outside [1 %, 40 %].
 pub fn time_step_from_fraction(
     materials: &MaterialSet,
     smallest_radius: &[(usize, f64)],

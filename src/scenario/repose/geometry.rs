@@ -1,4 +1,5 @@
-//! Funnel, lifted tube and plate of the virtual angle-of-repose tests (SPEC §4), in SI units.
+//! Funnel, lifted tube and plate of the virtual angle-of-repose tests (`docs/repose.md`), in SI
+//! units.
 //!
 //! Coordinates: the plate's top surface is `z = 0`, the funnel (or tube) axis is the z axis. The
 //! funnel is a cone frustum (orifice at the bottom), optionally with a vertical tube of the top

@@ -1,6 +1,7 @@
-//! Virtual angle-of-repose tests for cohesive soil (SPEC §4): a metered pour through a funnel
-//! (`test: funnel`, the study's method) or into a tube that is then lifted (`test: cylinder`), the
-//! angle read from the heap's silhouette over its height, and the outcome classified.
+//! Virtual angle-of-repose tests for cohesive soil (`docs/repose.md`): a metered pour through a
+//! funnel (`test: funnel`, the study's method) or into a tube that is then lifted
+//! (`test: cylinder`), the angle read from the heap's silhouette over its height, and the
+//! outcome classified.
 //!
 //! - `spec`: the settings file (lengths in particle diameters).
 //! - `geometry`: funnel, tube and plate in SI units.

@@ -1,6 +1,6 @@
-//! What a heap test produced, classified and reported, never silently (SPEC §4.1): a cone (the
-//! angle means what the photo method means), a mesa (a flat-topped plug with steep walls), a clog
-//! (an arch holds material in the funnel) or a spread layer (no heap).
+//! What a heap test produced, classified and reported, never silently (`docs/repose.md`): a cone
+//! (the angle means what the photo method means), a mesa (a flat-topped plug with steep walls), a
+//! clog (an arch holds material in the funnel) or a spread layer (no heap).
 
 use super::silhouette::{Heap, HeapShape, ReposeAngle, ReposeConfig, angle_of_repose, heap_shape};
 use serde::{Deserialize, Serialize};

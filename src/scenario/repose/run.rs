@@ -1,5 +1,5 @@
-//! A heap test run (SPEC §4): build the boundaries, pour by metered feed, (cylinder: settle and
-//! lift the tube), run to rest, measure the silhouette angle and classify the outcome.
+//! A heap test run (`docs/repose.md`): build the boundaries, pour by metered feed, (cylinder:
+//! settle and lift the tube), run to rest, measure the silhouette angle and classify the outcome.
 //!
 //! Phases, in simulated time:
 //! 1. **Feed**: particles of one layer are generated in a feed zone (funnel: a disc above the

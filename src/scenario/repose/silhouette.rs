@@ -1,5 +1,5 @@
 //! Angle of repose of a heap at rest, measured from particle positions the way the photo method does
-//! it (SPEC §4).
+//! it (`docs/repose.md`).
 //!
 //! Steps, all in SI units:
 //! 1. Particles whose centre lies below the plate (`z < plate_z`, they fell off its edge) are ignored.

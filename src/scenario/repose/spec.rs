@@ -30,7 +30,7 @@ impl TestKind {
     }
 }
 
-/// The funnel (SPEC §4.1), in particle diameters.
+/// The funnel (`docs/repose.md`), in particle diameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FunnelShape {
@@ -44,7 +44,7 @@ pub struct FunnelShape {
     pub orifice_height_diameters: f64,
 }
 
-/// The lifted cylinder (SPEC §4.2), in particle diameters.
+/// The lifted cylinder (`docs/repose.md`), in particle diameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CylinderShape {

@@ -1,5 +1,5 @@
-//! Virtual direct-shear box (SPEC §4.4): the bulk strength of the DEM soil as Mohr–Coulomb
-//! cohesion c and friction angle φ.
+//! Virtual direct-shear box (`docs/shear_box.md`): the bulk strength of the DEM soil as
+//! Mohr–Coulomb cohesion c and friction angle φ.
 //!
 //! Method (see also `docs/shear_box.md`):
 //! 1. Geometry in nominal particle diameters d: a square box `plan_diameters` × `plan_diameters`,

@@ -1,5 +1,5 @@
-//! Bed preparation (SPEC §7.1): the three layers generated bottom-up with the particle
-//! count of their target bulk densities, rained down and settled under gravity, compacted
+//! Bed preparation (`docs/physics.md#soil-bin`): the three layers generated bottom-up with the
+//! particle count of their target bulk densities, rained down and settled under gravity, compacted
 //! by a piston to the target density, trimmed flat at the surface (z = 0), marker columns
 //! tagged in the plough layer, checkpointed and reused by every tool pass of that preset
 //! and seed.

@@ -1,4 +1,5 @@
-//! Soil disturbance metrics from particles before and after the tool pass (SPEC §1.4, §7.3).
+//! Soil disturbance metrics from particles before and after the tool pass
+//! (`docs/physics.md#soil-bin`).
 //!
 //! Per slab `x0 ≤ x < x1` normal to travel:
 //! 1. A particle is *disturbed* when its full 3D displacement exceeds the threshold (*default* one

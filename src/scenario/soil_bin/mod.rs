@@ -1,4 +1,5 @@
-//! Virtual soil-bin test (SPEC §7): bed, tool pass, draft force and disturbance metrics.
+//! Virtual soil-bin test (`docs/physics.md#soil-bin`): bed, tool pass, draft force and disturbance
+//! metrics.
 
 pub mod bed;
 pub mod comparison;

@@ -1,5 +1,6 @@
-//! Steady window of the draft force (SPEC §1.3, §7.2): the draft rises as the tool enters,
-//! fluctuates about a steady value, then rises again near the far wall; only the middle counts.
+//! Steady window of the draft force (`docs/physics.md#soil-bin`): the draft rises as the tool
+//! enters, fluctuates about a steady value, then rises again near the far wall; only the middle
+//! counts.
 //!
 //! Method (robust trimming):
 //! 1. Keep the samples inside the kinematic window `[immersed_time_s, far_wall_time_s]` where

@@ -1,6 +1,6 @@
-//! The tool pass (SPEC §7.2): a design's mesh pulled through a prepared bed at a set speed
-//! and working depth; forces recorded every save interval, steady window found, disturbance
-//! measured on slabs behind the tool. Resumable from periodic checkpoints.
+//! The tool pass (`docs/physics.md#soil-bin`): a design's mesh pulled through a prepared bed at a
+//! set speed and working depth; forces recorded every save interval, steady window found,
+//! disturbance measured on slabs behind the tool. Resumable from periodic checkpoints.
 
 use super::bed::{Bed, MARKER_BIT, layer_of};
 use super::disturbance::{DisturbanceConfig, DisturbanceReport, disturbance_metrics};
