@@ -6,6 +6,7 @@ mod bench;
 mod calibrate;
 mod design;
 mod draft_model;
+mod inspect;
 mod optimise;
 mod repose;
 mod shear;
@@ -48,6 +49,8 @@ enum Command {
     Design(design::DesignCommand),
     /// Particle-steps per second on the peer's benchmark bed (settled and with a dragged plate).
     Bench(bench::BenchArgs),
+    /// How much of a saved bed or pass checkpoint is moving, by slab along travel.
+    Inspect(inspect::InspectArgs),
     /// Analytic draft of a design from the soil's own c and φ (McKyes wedge, Godwin–Spoor crescents), by speed and component.
     DraftModel(draft_model::DraftModelArgs),
 }
@@ -68,6 +71,7 @@ pub fn main() -> anyhow::Result<()> {
         Command::Compare(a) => till::compare(a),
         Command::Design(c) => design::run(c),
         Command::DraftModel(a) => draft_model::run(a),
+        Command::Inspect(a) => inspect::run(a),
     }
 }
 

@@ -5,6 +5,7 @@ pub mod bed;
 pub mod comparison;
 pub mod cross_section;
 pub mod disturbance;
+pub mod motion;
 pub mod outputs;
 pub mod spec;
 pub mod steady_window;
