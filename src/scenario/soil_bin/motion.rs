@@ -109,7 +109,7 @@ mod tests {
             rolling_friction: 0.0,
             surface_energy: 0.0,
         };
-        let set = MaterialSet::new(vec![steel], "test", |_, _| Ok(c.clone())).unwrap();
+        let set = MaterialSet::new(vec![steel], "test", |_, _| Ok(c)).unwrap();
         let mut sim = Simulation::new(
             SimConfig::new(1e-6, 1e-3, Vec3::repeat(-1.0), Vec3::repeat(1.0)),
             set,
