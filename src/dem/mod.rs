@@ -9,6 +9,7 @@ pub mod mesh;
 pub mod neighbor;
 pub mod particles;
 pub mod simulation;
+pub mod sleep;
 pub mod surface;
 pub mod vector_units;
 mod wall_reach;
@@ -16,6 +17,7 @@ mod wall_reach;
 pub use material::{Material, MaterialSet, PairCoefficients};
 pub use mesh::{TriMesh, Vec3};
 pub use simulation::{SimConfig, Simulation};
+pub use sleep::SleepSettings;
 pub use surface::{Motion, MovingMesh, PlaneWall};
 pub use vector_units::VectorUnits;
 

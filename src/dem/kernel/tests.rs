@@ -186,6 +186,7 @@ fn kernel<'a>(
         gravity: Vec3::zeros(),
         watch: 0.3,
         avx2: crate::dem::VectorUnits::Detect.avx2(),
+        asleep: None,
     }
 }
 

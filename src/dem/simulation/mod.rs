@@ -20,6 +20,7 @@ use crate::dem::material::{MaterialSet, rayleigh_time_step};
 use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
 use crate::dem::particles::Particles;
+use crate::dem::sleep::{Sleep, SleepSettings, SleepState};
 use crate::dem::surface::{MovingMesh, PlaneWall};
 use crate::dem::vector_units::VectorUnits;
 use crate::dem::wall_reach::WallReach;
@@ -102,6 +103,7 @@ mod boundaries;
 mod gather;
 mod integrate;
 mod pairs;
+mod sleeping;
 mod stored;
 
 pub use boundaries::WallSlot;
@@ -167,6 +169,8 @@ pub struct Simulation {
     slot_count: Vec<u8>,
     slots: Vec<[WallSlot; WALL_SLOTS]>,
     forces_valid: bool,
+    /// Sleeping particles (`None`: every particle integrated every step).
+    sleep: Option<Sleep>,
     /// Which vector paths the steps take: how the state is computed, not part of it (not
     /// stored; the same bits either way).
     vector_units: VectorUnits,
@@ -195,6 +199,7 @@ impl Simulation {
             slot_count: Vec::new(),
             slots: Vec::new(),
             forces_valid: false,
+            sleep: None,
             vector_units: VectorUnits::default(),
             scratch: Scratch::default(),
         })
@@ -213,6 +218,9 @@ impl Simulation {
             .push(&self.materials, position, radius, material, tag)?;
         self.slot_count.push(0);
         self.slots.push([EMPTY; WALL_SLOTS]);
+        if let Some(s) = &mut self.sleep {
+            s.state.push(position);
+        }
         self.scratch.largest_radius = None;
         self.scratch.one_material = None;
         self.neighbors.invalidate();
@@ -243,6 +251,55 @@ impl Simulation {
         self.slots = vec![[EMPTY; WALL_SLOTS]; n];
         self.neighbors.clear();
         self.forces_valid = false;
+        self.wake_all();
+    }
+
+    /// Sleeping particles with `settings` (every particle awake now), or none (`None`: every
+    /// particle integrated every step, bit for bit as without the feature).
+    pub fn set_sleep(&mut self, settings: Option<SleepSettings>) -> Result<()> {
+        if let Some(s) = &settings {
+            s.validate()?;
+        }
+        let x = &self.particles.position;
+        self.sleep = settings.map(|settings| Sleep {
+            settings,
+            state: SleepState::awake(x),
+        });
+        Ok(())
+    }
+
+    /// The settings of sleeping particles, if they sleep.
+    pub fn sleep_settings(&self) -> Option<&SleepSettings> {
+        self.sleep.as_ref().map(|s| &s.settings)
+    }
+
+    /// Particles asleep now (0 without sleeping particles).
+    pub fn asleep_count(&self) -> usize {
+        self.sleep.as_ref().map_or(0, |s| s.state.asleep_count())
+    }
+
+    /// The net force on particle `i`, N: `particles().force[i]`, plus, for a sleeper, the
+    /// constant force of its pairs with other sleepers (not evaluated while both sleep).
+    pub fn net_force(&self, i: usize) -> Vec3 {
+        let f = self.particles.force[i];
+        match &self.sleep {
+            Some(s) if s.state.status[i] == crate::dem::sleep::ASLEEP => f + s.state.frozen[i],
+            _ => f,
+        }
+    }
+
+    /// Whether particle `i` is asleep.
+    pub fn is_asleep(&self, i: usize) -> bool {
+        self.sleep
+            .as_ref()
+            .is_some_and(|s| s.state.status[i] == crate::dem::sleep::ASLEEP)
+    }
+
+    /// Wakes every particle (after an edit that a sleeper's frozen forces cannot follow).
+    fn wake_all(&mut self) {
+        if let Some(s) = &mut self.sleep {
+            s.state = SleepState::awake(&self.particles.position);
+        }
     }
 
     /// Stores the particles along a Morton (Z-order) curve through cells one particle
@@ -315,6 +372,8 @@ impl Simulation {
         }
         self.materials = materials;
         self.forces_valid = false;
+        // New coefficients change the constant forces of sleeping pairs.
+        self.wake_all();
         Ok(())
     }
 
@@ -344,6 +403,8 @@ impl Simulation {
     /// moved). Add and remove them with [`Simulation::add_wall`] and
     /// [`Simulation::remove_wall`].
     pub fn walls_mut(&mut self) -> &mut [PlaneWall] {
+        // A moved wall moves the contacts of sleepers against it.
+        self.wake_all();
         &mut self.walls
     }
 
@@ -429,6 +490,7 @@ impl Simulation {
         self.scratch.wall_reach.invalidate();
         self.scratch.largest_radius = None;
         self.scratch.one_material = None;
+        self.wake_all();
         &mut self.particles
     }
 
@@ -469,6 +531,11 @@ impl Simulation {
             add(&m.force);
             add(&m.torque);
             m.triangle_force.iter().for_each(&mut add);
+        }
+        // Only with sleeping particles, so that a run without them hashes as before.
+        if let Some(s) = &self.sleep {
+            s.state.frozen.iter().for_each(&mut add);
+            h.bytes(&s.state.status);
         }
         h.value()
     }
@@ -576,7 +643,11 @@ impl Simulation {
             {
                 p
             }
-            _ => self.kick_drift(0.5 * dt, dt),
+            _ => {
+                let mut p = self.kick_drift(0.5 * dt, dt);
+                self.hold_sleepers(&mut p);
+                p
+            }
         };
         self.check_drift(&predicted)?;
         let moved = predicted.moved2.map(f64::sqrt);
@@ -632,6 +703,9 @@ impl Simulation {
     fn compute_forces(&mut self, dt_history: f64, gap: f64, integrate: bool) -> Result<()> {
         self.pair_forces(dt_history, gap)?;
         self.gather(dt_history, gap, integrate)?;
+        if integrate {
+            self.sleep_stage();
+        }
         self.record_boundary_forces();
         Ok(())
     }

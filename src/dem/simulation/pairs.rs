@@ -59,6 +59,24 @@ impl Simulation {
             gravity: self.config.gravity,
             watch: self.config.max_overlap_fraction * (1.0 - 1e-9),
             avx2: self.vector_units.avx2(),
+            asleep: None,
+        };
+        // Sleeping particles: the frozen forces follow the statuses this evaluation uses.
+        let ctx = match &mut self.sleep {
+            Some(sl) => {
+                super::sleeping::freeze_and_release(
+                    &ctx,
+                    view.pair_i,
+                    view.pair_j,
+                    view.history,
+                    &mut sl.state,
+                );
+                PairKernel {
+                    asleep: Some(&sl.state.evaluated),
+                    ..ctx
+                }
+            }
+            None => ctx,
         };
         let n = p.len();
         let worst = ctx.rows(

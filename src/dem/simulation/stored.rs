@@ -7,7 +7,8 @@
 //!
 //! Format 1 (sessions up to 12): the struct itself, with a dead per-pair output vector.
 //! Format 2: the same without it. Format 3: the settings gain the rolling model (formats 1
-//! and 2 read as EDEM's own-spin model, the only one they had).
+//! and 2 read as EDEM's own-spin model, the only one they had). Format 4: sleeping particles
+//! (settings and state; formats 1–3 read as without them).
 
 use super::{Scratch, Simulation, WallSlot};
 use crate::dem::checkpoint;
@@ -17,10 +18,11 @@ use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
 use crate::dem::particles::Particles;
 use crate::dem::simulation::{SimConfig, WALL_SLOTS};
+use crate::dem::sleep::Sleep;
 use crate::dem::surface::{MovingMesh, PlaneWall};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-/// Format 3 (the newest), as written (borrowing the state: a bed is large).
+/// Format 4 (the newest), as written (borrowing the state: a bed is large).
 #[derive(Serialize)]
 struct RecordRef<'a> {
     config: &'a SimConfig,
@@ -34,6 +36,7 @@ struct RecordRef<'a> {
     slot_count: &'a [u8],
     slots: &'a [[WallSlot; WALL_SLOTS]],
     forces_valid: bool,
+    sleep: &'a Option<Sleep>,
 }
 
 /// The settings as formats 1 and 2 stored them.
@@ -77,9 +80,9 @@ struct RecordV2 {
     forces_valid: bool,
 }
 
-impl From<RecordV2> for Record {
+impl From<RecordV2> for RecordV3 {
     fn from(r: RecordV2) -> Self {
-        Record {
+        RecordV3 {
             config: r.config.into(),
             materials: r.materials,
             particles: r.particles,
@@ -95,7 +98,42 @@ impl From<RecordV2> for Record {
     }
 }
 
-/// Format 3 (the newest), as read.
+/// Format 3, as read.
+#[derive(Deserialize)]
+struct RecordV3 {
+    config: SimConfig,
+    materials: MaterialSet,
+    particles: Particles,
+    walls: Vec<PlaneWall>,
+    meshes: Vec<MovingMesh>,
+    time: f64,
+    step_count: u64,
+    neighbors: NeighborList,
+    slot_count: Vec<u8>,
+    slots: Vec<[WallSlot; WALL_SLOTS]>,
+    forces_valid: bool,
+}
+
+impl From<RecordV3> for Record {
+    fn from(r: RecordV3) -> Self {
+        Record {
+            config: r.config,
+            materials: r.materials,
+            particles: r.particles,
+            walls: r.walls,
+            meshes: r.meshes,
+            time: r.time,
+            step_count: r.step_count,
+            neighbors: r.neighbors,
+            slot_count: r.slot_count,
+            slots: r.slots,
+            forces_valid: r.forces_valid,
+            sleep: None,
+        }
+    }
+}
+
+/// Format 4 (the newest), as read.
 #[derive(Deserialize)]
 struct Record {
     config: SimConfig,
@@ -109,6 +147,7 @@ struct Record {
     slot_count: Vec<u8>,
     slots: Vec<[WallSlot; WALL_SLOTS]>,
     forces_valid: bool,
+    sleep: Option<Sleep>,
 }
 
 /// Format 1: format 2 with `pair_out`, a per-pair output kept empty since format 1 was
@@ -171,6 +210,7 @@ impl From<Record> for Simulation {
             slot_count: r.slot_count,
             slots: r.slots,
             forces_valid: r.forces_valid,
+            sleep: r.sleep,
             vector_units: Default::default(),
             scratch: Scratch::default(),
         }
@@ -191,6 +231,7 @@ impl Serialize for Simulation {
             slot_count: &self.slot_count,
             slots: &self.slots,
             forces_valid: self.forces_valid,
+            sleep: &self.sleep,
         }
         .serialize(s)
     }
@@ -200,8 +241,9 @@ impl<'de> Deserialize<'de> for Simulation {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let record = match checkpoint::reading_version() {
             // Each older record converts to the next: a new format adds one conversion.
-            1 => Record::from(RecordV2::from(RecordV1::deserialize(d)?)),
-            2 => RecordV2::deserialize(d)?.into(),
+            1 => Record::from(RecordV3::from(RecordV2::from(RecordV1::deserialize(d)?))),
+            2 => RecordV3::from(RecordV2::deserialize(d)?).into(),
+            3 => RecordV3::deserialize(d)?.into(),
             _ => Record::deserialize(d)?,
         };
         Ok(record.into())
@@ -258,6 +300,22 @@ mod tests {
         forces_valid: bool,
     }
 
+    /// Format 3 as it was written (format 2 with the rolling model in the settings).
+    #[derive(Serialize)]
+    struct WriteV3<'a> {
+        config: &'a SimConfig,
+        materials: &'a MaterialSet,
+        particles: &'a Particles,
+        walls: &'a [PlaneWall],
+        meshes: &'a [MovingMesh],
+        time: f64,
+        step_count: u64,
+        neighbors: &'a NeighborList,
+        slot_count: &'a [u8],
+        slots: &'a [[WallSlot; WALL_SLOTS]],
+        forces_valid: bool,
+    }
+
     fn small_system() -> Simulation {
         let m = Material {
             name: "soil".into(),
@@ -298,10 +356,11 @@ mod tests {
     fn files_of_every_format_read_back_and_run_on_bit_for_bit() {
         let sim = small_system();
         let dir = std::env::temp_dir().join(format!("subsoil-stored-{}", std::process::id()));
-        let (v1, v2, v3) = (
+        let (v1, v2, v3, v4) = (
             dir.join("v1.state"),
             dir.join("v2.state"),
             dir.join("v3.state"),
+            dir.join("v4.state"),
         );
         let c = &sim.config;
         let config = || ConfigV2 {
@@ -341,8 +400,22 @@ mod tests {
             forces_valid: sim.forces_valid,
         };
         checkpoint::save_state_as(&old, &v1, 1).unwrap();
-        sim.save_checkpoint(&v3).unwrap();
-        let mut runs: Vec<Simulation> = [&v1, &v2, &v3]
+        let third = WriteV3 {
+            config: &sim.config,
+            materials: &sim.materials,
+            particles: &sim.particles,
+            walls: &sim.walls,
+            meshes: &sim.meshes,
+            time: sim.time,
+            step_count: sim.step_count,
+            neighbors: &sim.neighbors,
+            slot_count: &sim.slot_count,
+            slots: &sim.slots,
+            forces_valid: sim.forces_valid,
+        };
+        checkpoint::save_state_as(&third, &v3, 3).unwrap();
+        sim.save_checkpoint(&v4).unwrap();
+        let mut runs: Vec<Simulation> = [&v1, &v2, &v3, &v4]
             .iter()
             .map(|p| Simulation::load_checkpoint(p).unwrap())
             .collect();
@@ -351,6 +424,7 @@ mod tests {
         for (k, s) in runs.iter_mut().enumerate() {
             assert_eq!(s.state_hash(), sim.state_hash(), "format {} read", k + 1);
             assert_eq!(s.config().rolling_model, RollingModel::OwnSpin);
+            assert!(s.sleep_settings().is_none());
             s.run(50).unwrap();
             assert_eq!(
                 s.state_hash(),
