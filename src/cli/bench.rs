@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use std::path::PathBuf;
-use subsoil::dem::VectorUnits;
+use subsoil::dem::{SleepSettings, VectorUnits};
 use subsoil::scenario::bench_bed;
 use subsoil::soil::SoilModel;
 
@@ -98,6 +98,17 @@ pub struct BenchArgs {
     /// compare (the state hashes must agree).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "detect")]
     vector: Vec<BenchVector>,
+    /// Sleeping particles (default thresholds, from the start of the warm-up): `off`, `on`,
+    /// or both to compare.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "off")]
+    sleep: Vec<BenchSleep>,
+}
+
+/// Whether particles may sleep in a bench run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BenchSleep {
+    Off,
+    On,
 }
 
 /// Where a bench bed comes from.
@@ -145,16 +156,20 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     BenchModel::Jkr => (&model, true),
                     BenchModel::Hm => (&hm, false),
                 };
-                for (&t, &v) in a
+                for ((&t, &v), &sleep) in a
                     .threads
                     .iter()
                     .flat_map(|t| a.vector.iter().map(move |v| (t, v)))
+                    .flat_map(|tv| a.sleep.iter().map(move |s| (tv, s)))
                 {
                     let mut sim = bed.clone();
                     sim.set_vector_units(v.units());
                     sim.set_materials(soil.material_set()?)?;
                     if *case == BenchCase::Plate {
                         bench_bed::add_plate(&mut sim, soil.steel_index())?;
+                    }
+                    if sleep == BenchSleep::On {
+                        sim.set_sleep(Some(SleepSettings::default()))?;
                     }
                     let r = bench_bed::time_steps(
                         &mut sim,
@@ -167,7 +182,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     )?;
                     if !a.json {
                         println!(
-                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:<8} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s  {:.2} pairs, {:.2} contacts per particle  state {}",
+                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:<8} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s  {:.2} pairs, {:.2} contacts per particle  {}  state {}",
                             r.particles,
                             r.threads,
                             r.case,
@@ -178,6 +193,11 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                             r.particle_steps_per_s / 1e6,
                             r.pairs_per_particle,
                             r.contacts_per_particle,
+                            if r.sleep {
+                                format!("{:.0} % asleep", 100.0 * r.asleep_fraction)
+                            } else {
+                                "no sleep".into()
+                            },
                             r.state_hash
                         );
                     }

@@ -260,6 +260,10 @@ pub struct BenchResult {
     pub state_hash: String,
     /// The vector paths that ran: `avx2` or `portable` (see [`crate::dem::VectorUnits`]).
     pub vector_path: String,
+    /// Whether particles could sleep (`crate::dem::sleep`, default thresholds).
+    pub sleep: bool,
+    /// Share of the particles asleep after the timed steps.
+    pub asleep_fraction: f64,
 }
 
 /// Times `steps` steps after `warmup` untimed ones on `threads` threads.
@@ -304,6 +308,8 @@ pub fn time_steps(
                 "portable"
             }
             .into(),
+            sleep: sim.sleep_settings().is_some(),
+            asleep_fraction: sim.asleep_count() as f64 / sim.particles().len() as f64,
         })
     })
 }
