@@ -1,21 +1,25 @@
 #!/usr/bin/env bash
 # LIGGGHTS on the plate case of `subsoil bench` (issue 7), beside the peer's settled run.sh.
-#   bash scripts/liggghts/plate.sh [20k|80k] [processes]
+#   bash scripts/liggghts/plate.sh [20k|80k] [processes] [jkr|plain]
+# `plain` runs in.plate_plain (plain Hertz-Mindlin, one material) and adds the plate's mean force along travel
+# with its batch-means standard error to the JSON line (the cross-code check of the tool force, issue 20).
 # Needs the peer's settled bed in $WORK (default /tmp/liggghts-bench; `bash ../shared/peers/liggghts/run.sh
 # <size> 1` makes it). Writes the plate STL and the list of removed particles from the bed's dump with the
 # rule of `bench_bed::add_plate`, runs in.plate, prints one JSON line like run.sh's, with "case":"plate".
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 peer=$(cd "$here/../../../shared/peers/liggghts" && pwd)
-size=${1:-20k}; np=${2:-1}
+size=${1:-20k}; np=${2:-1}; model=${3:-jkr}
+case "$model" in jkr) deck=in.plate ;; plain) deck=in.plate_plain ;; *) echo "model is jkr or plain" >&2; exit 2 ;; esac
 case "$size" in
   20k) Lx=0.25 Ly=0.25 steps=3000 ;;
   80k) Lx=0.5  Ly=0.28 steps=1500 ;;
   *) echo "size is 20k or 80k" >&2; exit 2 ;;
 esac
+steps=${STEPS:-$steps}   # STEPS overrides the timed steps (a longer drag for the force check)
 work=${WORK:-/tmp/liggghts-bench}
 [ -f "$work/bed_$size.restart" ] || { echo "no $work/bed_$size.restart: run $peer/run.sh $size 1 first" >&2; exit 2; }
-cp "$here/in.plate" "$peer/material.inc" "$work/"
+cp "$here/$deck" "$peer/material.inc" "$work/"
 cd "$work"
 python3 - "$size" <<'PY'
 # The plate and the removed particles, as bench_bed::add_plate places them (from particle centres).
@@ -59,13 +63,37 @@ with open(f"plate_{size}.stl", "w") as f:
     f.write("endsolid plate\n")
 PY
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-mpirun --allow-run-as-root --oversubscribe -np "$np" liggghts -in in.plate -var tag $size -var Lx $Lx -var Ly $Ly \
-  -var nsteps $steps -log "log.plate_${size}_np$np" -screen "screen.plate_${size}_np$np"
-python3 - "log.plate_${size}_np$np" <<'PY'
-import re, sys, json
+log="log.plate_${model}_${size}_np$np"
+mpirun --allow-run-as-root --oversubscribe -np "$np" liggghts -in $deck -var tag $size -var Lx $Lx -var Ly $Ly \
+  -var nsteps $steps -log "$log" -screen "screen.plate_${model}_${size}_np$np"
+python3 - "$log" "$model" <<'PY'
+import re, sys, json, statistics as st
+lines = open(sys.argv[1]).read().splitlines()
 rx = re.compile(r'Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms')
-last = [m for m in map(rx.search, open(sys.argv[1])) if m][-1]
-t, p, s, n = float(last.group(1)), int(last.group(2)), int(last.group(3)), int(last.group(4))
-print(json.dumps({"code": "liggghts", "case": "plate", "particles": n, "processes": p, "steps": s, "wall_s": t,
-                  "particle_steps_per_s": n * s / t}))
+loops = [i for i, l in enumerate(lines) if rx.search(l)]
+m = rx.search(lines[loops[-1]])
+t, p, s, n = float(m.group(1)), int(m.group(2)), int(m.group(3)), int(m.group(4))
+out = {"code": "liggghts", "case": "plate", "model": sys.argv[2], "particles": n, "processes": p, "steps": s,
+       "wall_s": t, "particle_steps_per_s": n * s / t}
+if sys.argv[2] == "plain":
+    # The timed run's thermo table: the rows between its header and its "Loop time" line.
+    head = max(i for i in range(loops[-1]) if lines[i].split()[:1] == ["Step"])
+    cols = lines[head].split()
+    k = next(j for j, c in enumerate(cols) if c in ("f_plate[1]", "plate[1]"))  # LIGGGHTS 3.8 drops the f_
+    fx = [float(l.split()[k]) for l in lines[head + 2:loops[-1]] if l.split() and l.split()[0].isdigit()]
+    # Batch means: batches at least 3 autocorrelation times long, at least 5 of them.
+    mean = st.fmean(fx); d = [x - mean for x in fx]; var = st.fmean([x * x for x in d])
+    tau, lag = 1.0, 1
+    while lag < len(d) // 2:
+        r = st.fmean([a * b for a, b in zip(d, d[lag:])]) / var
+        if r <= 0: break
+        tau += 2 * r; lag += 1
+    b = max(1, int(3 * tau)); nb = len(fx) // b
+    if nb < 5: b, nb = len(fx) // 5, 5
+    bm = [st.fmean(fx[j * b:(j + 1) * b]) for j in range(nb)]
+    blocks = [st.fmean(fx[j:j + 100]) for j in range(0, len(fx), 100)]  # 500 steps each
+    out.update({"plate_force_x_n": mean, "plate_force_x_se_n": st.stdev(bm) / nb ** 0.5,
+                "plate_force_x_blocks_n": blocks,
+                "samples": len(fx), "sample_every_steps": 5, "tau_samples": tau, "batches": nb})
+print(json.dumps(out))
 PY

@@ -32,6 +32,9 @@ pub enum BenchModel {
     Jkr,
     /// Hertz–Mindlin, surface energy 0.
     Hm,
+    /// Plain Hertz–Mindlin: no cohesion, no rolling friction, walls and plate of the soil's own
+    /// material (the cross-code check of the plate force, `scripts/liggghts/plate_hm.sh`).
+    Plain,
 }
 
 /// Which vector paths a bench run takes.
@@ -123,6 +126,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     let model = SoilModel::load(&a.material)?;
     let mut hm = model.clone();
     hm.layers[0].soil_soil.surface_energy_j_m2 = 0.0;
+    let plain = bench_bed::plain_hertz_mindlin(&model);
     let mut results = Vec::new();
     let beds: Vec<Bed> = if a.peer_bed.is_empty() {
         a.particles.iter().map(|&n| Bed::Ours(n)).collect()
@@ -152,9 +156,10 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         let steps = a.steps.unwrap_or(if n <= 20_000 { 3000 } else { 1500 });
         for case in &a.cases {
             for m in &a.models {
-                let (soil, cohesion) = match m {
-                    BenchModel::Jkr => (&model, true),
-                    BenchModel::Hm => (&hm, false),
+                let (soil, name) = match m {
+                    BenchModel::Jkr => (&model, bench_bed::model_name(true)),
+                    BenchModel::Hm => (&hm, bench_bed::model_name(false)),
+                    BenchModel::Plain => (&plain, "hm-plain"),
                 };
                 for ((&t, &v), &sleep) in a
                     .threads
@@ -176,7 +181,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                         a.warmup,
                         steps,
                         t,
-                        bench_bed::model_name(cohesion),
+                        name,
                         case.name(),
                         &label,
                     )?;
@@ -200,6 +205,12 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                             },
                             r.state_hash
                         );
+                        if let Some(f) = &r.tool_force_x_n {
+                            println!(
+                                "{:>7} plate force along travel {:.3} ± {:.3} N (batch-means SE, {} batches)",
+                                "", f.mean, f.se, f.batches
+                            );
+                        }
                     }
                     results.push(r);
                 }

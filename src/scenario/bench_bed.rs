@@ -10,6 +10,7 @@ use crate::observe::{Event, Observer};
 use crate::scenario::packing::{LatticeFill, fill_lattice};
 use crate::scenario::soil_bin::bed::settling;
 use crate::soil::SoilModel;
+use crate::stats::{MeanSe, batch_means};
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -36,6 +37,21 @@ pub const PLATE_SPEED: f64 = 5.0 / 3.6;
 /// Contact model name used in reports.
 pub fn model_name(cohesion: bool) -> &'static str {
     if cohesion { "hm+jkr+cdt" } else { "hm+cdt" }
+}
+
+/// `model` reduced to plain Hertz–Mindlin for a cross-code check of the tool force: no
+/// cohesion, no rolling friction, and walls and tool of the first layer's own material (its
+/// modulus, Poisson ratio and soil–soil restitution and friction; a wall's density does not
+/// enter its contacts), as a one-type peer deck has.
+pub fn plain_hertz_mindlin(model: &SoilModel) -> SoilModel {
+    let mut m = model.clone();
+    let layer = &mut m.layers[0];
+    layer.soil_soil.surface_energy_j_m2 = 0.0;
+    layer.soil_soil.rolling_friction = 0.0;
+    layer.soil_steel = layer.soil_soil;
+    m.steel.shear_modulus_pa = layer.shear_modulus_pa;
+    m.steel.poisson_ratio = layer.poisson_ratio;
+    m
 }
 
 /// Builds (or loads from `cache_dir`) the settled bed of `particles` spheres.
@@ -264,6 +280,11 @@ pub struct BenchResult {
     pub sleep: bool,
     /// Share of the particles asleep after the timed steps.
     pub asleep_fraction: f64,
+    /// The tool's force along travel (x), N, over the timed steps (one sample a step; batch-
+    /// means standard error); `None` without a tool.
+    pub tool_force_x_n: Option<MeanSe>,
+    /// The same force's means over consecutive blocks of 500 steps, N (how it develops).
+    pub tool_force_x_blocks_n: Vec<f64>,
 }
 
 /// Times `steps` steps after `warmup` untimed ones on `threads` threads.
@@ -286,8 +307,17 @@ pub fn time_steps(
     pool.install(|| -> Result<BenchResult> {
         sim.run(warmup)?;
         let builds = sim.neighbor_builds();
+        let mut tool_x = Vec::new();
         let t = Instant::now();
-        sim.run(steps)?;
+        if sim.meshes().is_empty() {
+            sim.run(steps)?;
+        } else {
+            tool_x.reserve(steps as usize);
+            for _ in 0..steps {
+                sim.step()?;
+                tool_x.push(sim.meshes()[0].force.x);
+            }
+        }
         let wall = t.elapsed().as_secs_f64();
         Ok(BenchResult {
             particles: sim.particles().len(),
@@ -310,6 +340,12 @@ pub fn time_steps(
             .into(),
             sleep: sim.sleep_settings().is_some(),
             asleep_fraction: sim.asleep_count() as f64 / sim.particles().len() as f64,
+            tool_force_x_n: if tool_x.is_empty() {
+                None
+            } else {
+                Some(batch_means(&tool_x)?)
+            },
+            tool_force_x_blocks_n: tool_x.chunks(500).map(crate::stats::mean).collect(),
         })
     })
 }
