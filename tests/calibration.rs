@@ -78,8 +78,18 @@ impl Quadratic {
 }
 
 impl AngleOfRepose for Quadratic {
-    fn angle_deg(&self, model: &SoilModel, layer: usize, seed: u64) -> Result<f64> {
+    fn angle_deg(
+        &self,
+        model: &SoilModel,
+        layer: usize,
+        seed: u64,
+        warn: &dyn Fn(String),
+    ) -> Result<f64> {
         self.evaluations.fetch_add(1, Ordering::SeqCst);
+        if Some(seed) == self.fail_seed.map(|s| s + 1) {
+            // The run after the failing one warns, and still gives its angle.
+            warn("2 particles fell off the plate".into());
+        }
         if Some(seed) == self.fail_seed {
             return Err(Error::Input {
                 file: "fake".into(),
@@ -199,7 +209,13 @@ fn one_factor_levels_design_recovers_table1_surface_energy() {
     // back the γ whose angle was "measured".
     struct Gamma;
     impl AngleOfRepose for Gamma {
-        fn angle_deg(&self, m: &SoilModel, layer: usize, seed: u64) -> Result<f64> {
+        fn angle_deg(
+            &self,
+            m: &SoilModel,
+            layer: usize,
+            seed: u64,
+            _warn: &dyn Fn(String),
+        ) -> Result<f64> {
             let g = m.layers[layer].soil_soil.surface_energy_j_m2;
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             Ok(24.0 + 3.0 * g - 0.2 * g * g + Normal::new(0.0, 0.1).unwrap().sample(&mut rng))
@@ -321,6 +337,14 @@ fn a_failed_run_is_left_out_with_a_warning() {
     assert_eq!(failed[0].seed, 14);
     assert_eq!(r.fit.y.len(), 33);
     assert!(r.warnings.iter().any(|w| w.contains("clogged")));
+    // A run's own warning reaches the report, with its seed, and the run still counts.
+    assert!(
+        r.warnings
+            .iter()
+            .any(|w| w.contains("seed 15") && w.contains("fell off")),
+        "{:?}",
+        r.warnings
+    );
 }
 
 #[test]

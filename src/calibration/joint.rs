@@ -419,13 +419,19 @@ pub fn calibrate_layer(
     let run_one = |t: usize, real: &[f64], seed: u64| -> Result<f64> {
         let m = model_at(real)?;
         let key = RunKey::new(&m, layer, scenarios[t].key(), seed)?;
+        let warn = |w: String| {
+            warnings
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(format!("seed {seed}: {w}"))
+        };
         let (v, hit) = cache.get_or_run(
             &key,
             || {
                 evaluated.fetch_add(1, Ordering::Relaxed);
-                scenarios[t].angle_deg(&m, layer, seed)
+                scenarios[t].angle_deg(&m, layer, seed, &warn)
             },
-            |w| warnings.lock().unwrap_or_else(|p| p.into_inner()).push(w),
+            warn,
         )?;
         if hit {
             cached.fetch_add(1, Ordering::Relaxed);
@@ -823,7 +829,13 @@ mod tests {
     }
 
     impl AngleOfRepose for Toy {
-        fn angle_deg(&self, model: &SoilModel, layer: usize, seed: u64) -> Result<f64> {
+        fn angle_deg(
+            &self,
+            model: &SoilModel,
+            layer: usize,
+            seed: u64,
+            _warn: &dyn Fn(String),
+        ) -> Result<f64> {
             use rand::SeedableRng;
             use rand_distr::{Distribution, Normal};
             let g = model.parameter(layer, "soil_soil.surface_energy_j_m2")?;
@@ -857,7 +869,7 @@ mod tests {
                 proportional,
             };
             let repeats: Vec<f64> = (500..505)
-                .map(|s| toy.angle_deg(&truth, 0, s).unwrap())
+                .map(|s| toy.angle_deg(&truth, 0, s, &|_| ()).unwrap())
                 .collect();
             targets.push(Target {
                 response,

@@ -32,8 +32,16 @@ const DEFAULT_SCREENING_ALPHA: f64 = 0.05;
 
 /// A scenario that measures an angle of repose: the problem the calibration solves.
 pub trait AngleOfRepose {
-    /// Angle of repose, degrees, of layer `layer` of `model` in a run with `seed`.
-    fn angle_deg(&self, model: &SoilModel, layer: usize, seed: u64) -> Result<f64>;
+    /// Angle of repose, degrees, of layer `layer` of `model` in a run with `seed`; what the run
+    /// warns of (a few particles off the plate, say) goes to `warn` (a fresh run's only: the
+    /// run cache keeps the value, not the warnings).
+    fn angle_deg(
+        &self,
+        model: &SoilModel,
+        layer: usize,
+        seed: u64,
+        warn: &dyn Fn(String),
+    ) -> Result<f64>;
     /// Identifies the scenario's configuration (geometry, time limits, …) for the run cache: two
     /// scenarios with the same key must give the same angle for the same model and seed.
     fn key(&self) -> String;
@@ -664,13 +672,15 @@ impl<S: AngleOfRepose + Sync, P: Observer<Progress> + Send> Runner<'_, S, P> {
         let model = self.model_at(real)?;
         let key = RunKey::new(&model, self.setup.layer, self.scenario_key.clone(), seed)?;
         let evaluated = &self.evaluated;
+        let warn = |w: String| self.warn(format!("seed {seed}: {w}"));
         let r = self.cache.get_or_run(
             &key,
             || {
                 evaluated.fetch_add(1, Ordering::Relaxed);
-                self.scenario.angle_deg(&model, self.setup.layer, seed)
+                self.scenario
+                    .angle_deg(&model, self.setup.layer, seed, &warn)
             },
-            |w| self.warn(w),
+            warn,
         )?;
         if r.1 {
             self.cached.fetch_add(1, Ordering::Relaxed);

@@ -32,7 +32,13 @@ impl FunnelAngle {
 }
 
 impl AngleOfRepose for FunnelAngle {
-    fn angle_deg(&self, model: &SoilModel, layer: usize, seed: u64) -> Result<f64> {
+    fn angle_deg(
+        &self,
+        model: &SoilModel,
+        layer: usize,
+        seed: u64,
+        warn: &dyn Fn(String),
+    ) -> Result<f64> {
         let test = HeapTest {
             model: model.clone(),
             layer,
@@ -67,6 +73,7 @@ impl AngleOfRepose for FunnelAngle {
         if !r.angle_deg.is_finite() {
             return Err(fail("the heap's angle could not be measured".into()));
         }
+        r.warnings.iter().for_each(|w| warn(w.clone()));
         Ok(r.angle_deg)
     }
 
@@ -105,9 +112,16 @@ pub struct ShearResponse {
 }
 
 impl AngleOfRepose for ShearResponse {
-    fn angle_deg(&self, model: &SoilModel, layer: usize, seed: u64) -> Result<f64> {
+    fn angle_deg(
+        &self,
+        model: &SoilModel,
+        layer: usize,
+        seed: u64,
+        warn: &dyn Fn(String),
+    ) -> Result<f64> {
         let r =
             crate::scenario::shear_box::shear_test(model, layer, &self.spec, None, seed, |_| {})?;
+        r.warnings.iter().for_each(|w| warn(w.clone()));
         let v = match self.quantity {
             ShearQuantity::CohesionKpa => r.cohesion_kpa,
             ShearQuantity::FrictionAngleDeg => r.friction_angle_deg,

@@ -196,13 +196,10 @@ pub fn measured_angles(
         .par_iter()
         .map(|&seed| {
             let warnings = std::sync::Mutex::new(Vec::new());
+            let warn = |w: String| warnings.lock().map(|mut v| v.push(w)).unwrap_or(());
             let r = RunKey::new(model, layer, scenario.key(), seed).and_then(|key| {
                 cache
-                    .get_or_run(
-                        &key,
-                        || scenario.angle_deg(model, layer, seed),
-                        |w| warnings.lock().map(|mut v| v.push(w)).unwrap_or(()),
-                    )
+                    .get_or_run(&key, || scenario.angle_deg(model, layer, seed, &warn), warn)
                     .map(|(a, _)| a)
             });
             (r, warnings.into_inner().unwrap_or_default())
