@@ -20,7 +20,7 @@ use crate::dem::material::{MaterialSet, rayleigh_time_step};
 use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
 use crate::dem::particles::Particles;
-use crate::dem::sleep::{Sleep, SleepSettings, SleepState};
+use crate::dem::sleep::Sleep;
 use crate::dem::surface::{MovingMesh, PlaneWall};
 use crate::dem::vector_units::VectorUnits;
 use crate::dem::wall_reach::WallReach;
@@ -252,54 +252,6 @@ impl Simulation {
         self.neighbors.clear();
         self.forces_valid = false;
         self.wake_all();
-    }
-
-    /// Sleeping particles with `settings` (every particle awake now), or none (`None`: every
-    /// particle integrated every step, bit for bit as without the feature).
-    pub fn set_sleep(&mut self, settings: Option<SleepSettings>) -> Result<()> {
-        if let Some(s) = &settings {
-            s.validate()?;
-        }
-        let x = &self.particles.position;
-        self.sleep = settings.map(|settings| Sleep {
-            settings,
-            state: SleepState::awake(x),
-        });
-        Ok(())
-    }
-
-    /// The settings of sleeping particles, if they sleep.
-    pub fn sleep_settings(&self) -> Option<&SleepSettings> {
-        self.sleep.as_ref().map(|s| &s.settings)
-    }
-
-    /// Particles asleep now (0 without sleeping particles).
-    pub fn asleep_count(&self) -> usize {
-        self.sleep.as_ref().map_or(0, |s| s.state.asleep_count())
-    }
-
-    /// The net force on particle `i`, N: `particles().force[i]`, plus, for a sleeper, the
-    /// constant force of its pairs with other sleepers (not evaluated while both sleep).
-    pub fn net_force(&self, i: usize) -> Vec3 {
-        let f = self.particles.force[i];
-        match &self.sleep {
-            Some(s) if s.state.status[i] == crate::dem::sleep::ASLEEP => f + s.state.frozen[i],
-            _ => f,
-        }
-    }
-
-    /// Whether particle `i` is asleep.
-    pub fn is_asleep(&self, i: usize) -> bool {
-        self.sleep
-            .as_ref()
-            .is_some_and(|s| s.state.status[i] == crate::dem::sleep::ASLEEP)
-    }
-
-    /// Wakes every particle (after an edit that a sleeper's frozen forces cannot follow).
-    fn wake_all(&mut self) {
-        if let Some(s) = &mut self.sleep {
-            s.state = SleepState::awake(&self.particles.position);
-        }
     }
 
     /// Stores the particles along a Morton (Z-order) curve through cells one particle

@@ -1,14 +1,65 @@
-//! Stage: sleeping particles (`crate::dem::sleep`): after the gather, each particle's sleep
-//! decision; before the pair kernel, the frozen forces of pairs that start or stop being
-//! skipped.
+//! Stage: sleeping particles (`crate::dem::sleep`): switching them on and reading their state;
+//! after the gather, each particle's sleep decision; before the pair kernel, the frozen forces
+//! of pairs that start or stop being skipped.
 
 use super::Simulation;
 use crate::dem::kernel::{Motion, PairKernel};
 use crate::dem::mesh::Vec3;
-use crate::dem::sleep::{self, ASLEEP, AWAKE, Decision, Entry, Limits, SleepState};
+use crate::dem::sleep::{
+    self, ASLEEP, AWAKE, Decision, Entry, Limits, Sleep, SleepSettings, SleepState,
+};
+use crate::error::Result;
 use rayon::prelude::*;
 
 impl Simulation {
+    /// Sleeping particles with `settings` (every particle awake now), or none (`None`: every
+    /// particle integrated every step, bit for bit as without the feature).
+    pub fn set_sleep(&mut self, settings: Option<SleepSettings>) -> Result<()> {
+        if let Some(s) = &settings {
+            s.validate()?;
+        }
+        let x = &self.particles.position;
+        self.sleep = settings.map(|settings| Sleep {
+            settings,
+            state: SleepState::awake(x),
+        });
+        Ok(())
+    }
+
+    /// The settings of sleeping particles, if they sleep.
+    pub fn sleep_settings(&self) -> Option<&SleepSettings> {
+        self.sleep.as_ref().map(|s| &s.settings)
+    }
+
+    /// Particles asleep now (0 without sleeping particles).
+    pub fn asleep_count(&self) -> usize {
+        self.sleep.as_ref().map_or(0, |s| s.state.asleep_count())
+    }
+
+    /// The net force on particle `i`, N: `particles().force[i]`, plus, for a sleeper, the
+    /// constant force of its pairs with other sleepers (not evaluated while both sleep).
+    pub fn net_force(&self, i: usize) -> Vec3 {
+        let f = self.particles.force[i];
+        match &self.sleep {
+            Some(s) if s.state.status[i] == crate::dem::sleep::ASLEEP => f + s.state.frozen[i],
+            _ => f,
+        }
+    }
+
+    /// Whether particle `i` is asleep.
+    pub fn is_asleep(&self, i: usize) -> bool {
+        self.sleep
+            .as_ref()
+            .is_some_and(|s| s.state.status[i] == crate::dem::sleep::ASLEEP)
+    }
+
+    /// Wakes every particle (after an edit that a sleeper's frozen forces cannot follow).
+    pub(super) fn wake_all(&mut self) {
+        if let Some(s) = &mut self.sleep {
+            s.state = SleepState::awake(&self.particles.position);
+        }
+    }
+
     /// The sleep decision of every particle from its end-of-step state (the gather has just
     /// made the forces and the closing kick). A particle that sleeps or falls asleep keeps its
     /// position with zero velocity and spin for the coming step: the gather's opening kick
