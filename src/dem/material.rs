@@ -241,6 +241,19 @@ pub fn rayleigh_time_step(radius: f64, m: &Material) -> f64 {
         / (0.1631 * m.poisson_ratio + 0.8766)
 }
 
+/// A one-material set for the core's own tests: a soil grain (2500 kg/m³, G = 10 MPa,
+/// ν = 0.3) with `coefficients` for every pair.
+#[cfg(test)]
+pub(crate) fn test_soil(coefficients: PairCoefficients) -> MaterialSet {
+    let m = Material {
+        name: "soil".into(),
+        density: 2500.0,
+        shear_modulus: 1e7,
+        poisson_ratio: 0.3,
+    };
+    MaterialSet::new(vec![m], "test", |_, _| Ok(coefficients)).expect("a valid test material")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -213,28 +213,19 @@ pub(super) fn freeze_and_release(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dem::material::{Material, MaterialSet, PairCoefficients};
+    use crate::dem::material::{PairCoefficients, test_soil};
     use crate::dem::simulation::SimConfig;
     use crate::dem::sleep::SleepSettings;
     use crate::dem::surface::PlaneWall;
 
     /// A 4 × 4 × 4 block of cohesive, well damped grains settling on a floor.
     fn block() -> Simulation {
-        let m = Material {
-            name: "soil".into(),
-            density: 2500.0,
-            shear_modulus: 1e7,
-            poisson_ratio: 0.3,
-        };
-        let set = MaterialSet::new(vec![m], "test", |_, _| {
-            Ok(PairCoefficients {
-                restitution: 0.1,
-                static_friction: 0.5,
-                rolling_friction: 0.1,
-                surface_energy: 0.5,
-            })
-        })
-        .unwrap();
+        let set = test_soil(PairCoefficients {
+            restitution: 0.1,
+            static_friction: 0.5,
+            rolling_friction: 0.1,
+            surface_energy: 0.5,
+        });
         let r = 0.004;
         let config = SimConfig::new(2e-5, 0.2 * r, Vec3::repeat(-0.1), Vec3::repeat(0.1));
         let mut sim = Simulation::new(config, set).unwrap();

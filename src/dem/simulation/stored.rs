@@ -253,7 +253,6 @@ impl<'de> Deserialize<'de> for Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dem::Material;
     use crate::dem::material::PairCoefficients;
 
     /// The settings as formats 1 and 2 wrote them.
@@ -317,21 +316,12 @@ mod tests {
     }
 
     fn small_system() -> Simulation {
-        let m = Material {
-            name: "soil".into(),
-            density: 2500.0,
-            shear_modulus: 1e7,
-            poisson_ratio: 0.3,
-        };
-        let set = MaterialSet::new(vec![m], "test", |_, _| {
-            Ok(PairCoefficients {
-                restitution: 0.5,
-                static_friction: 0.5,
-                rolling_friction: 0.05,
-                surface_energy: 0.5,
-            })
-        })
-        .unwrap();
+        let set = crate::dem::material::test_soil(PairCoefficients {
+            restitution: 0.5,
+            static_friction: 0.5,
+            rolling_friction: 0.05,
+            surface_energy: 0.5,
+        });
         let config = SimConfig::new(
             2e-6,
             1e-3,
