@@ -16,11 +16,13 @@ case "$size" in
   80k) Lx=0.5  Ly=0.28 steps=1500 ;;
   *) echo "size is 20k or 80k" >&2; exit 2 ;;
 esac
-steps=${STEPS:-$steps}   # STEPS overrides the timed steps (a longer drag for the force check)
+steps=${STEPS:-$steps}   # STEPS overrides the timed steps (a longer drag for the force check); MU, below
 work=${WORK:-/tmp/liggghts-bench}
 [ -f "$work/bed_$size.restart" ] || { echo "no $work/bed_$size.restart: run $peer/run.sh $size 1 first" >&2; exit 2; }
 cp "$here/$deck" "$peer/material.inc" "$work/"
 cd "$work"
+# MU overrides the friction coefficient of every contact (MU=0.0: the frictionless check)
+if [ -n "${MU:-}" ]; then sed -i "s/^variable mu  equal .*/variable mu  equal $MU/" material.inc; fi
 python3 - "$size" <<'PY'
 # The plate and the removed particles, as bench_bed::add_plate places them (from particle centres).
 import sys
@@ -40,6 +42,19 @@ for a in atoms:
     d = [max(plo[k] - a[2 + k], a[2 + k] - phi[k], 0.0) for k in range(3)]
     if sum(x * x for x in d) ** 0.5 <= 1.01 * rmax:
         gone.append(int(a[0]))
+# The bed as a data file (read by in.plate_plain): the dump's spheres, density 2580, spins zero.
+rows = [list(map(float, l.split())) for l in lines[start:] if l.strip()]
+with open(f"bed_{size}.data", "w") as f:
+    f.write(f"bed_{size}.dump as a data file\n\n{len(rows)} atoms\n1 atom types\n\n")
+    for k, name in enumerate("xyz"):
+        b = lines[lines.index(next(l for l in lines if l.startswith("ITEM: BOX BOUNDS"))) + 1 + k].split()
+        f.write(f"{b[0]} {b[1]} {name}lo {name}hi\n")
+    f.write("\nAtoms\n\n")
+    for r in rows:
+        f.write(f"{int(r[0])} 1 {2 * r[1]!r} 2580 {r[2]!r} {r[3]!r} {r[4]!r}\n")
+    f.write("\nVelocities\n\n")
+    for r in rows:
+        f.write(f"{int(r[0])} {r[5]!r} {r[6]!r} {r[7]!r} 0 0 0\n")
 with open(f"gone_{size}.inc", "w") as f:
     f.write("group gone id 0\n")  # no atom has id 0: the group exists even when empty
     for k in range(0, len(gone), 40):

@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use std::path::PathBuf;
+use subsoil::dem::contact::mindlin::TangentialModel;
 use subsoil::dem::{SleepSettings, VectorUnits};
 use subsoil::scenario::bench_bed;
 use subsoil::soil::SoilModel;
@@ -105,6 +106,35 @@ pub struct BenchArgs {
     /// or both to compare.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "off")]
     sleep: Vec<BenchSleep>,
+    /// Tangential contact model: `edem` (ours, the default) or `liggghts-history` (LIGGGHTS's
+    /// `tangential history` rule, for the cross-code check; every contact takes the scalar law,
+    /// so it is slower), or both to compare.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "edem")]
+    tangential: Vec<BenchTangential>,
+}
+
+/// The tangential contact model of a bench run (`dem::contact::mindlin::TangentialModel`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BenchTangential {
+    Edem,
+    LiggghtsHistory,
+}
+
+impl BenchTangential {
+    fn model(self) -> TangentialModel {
+        match self {
+            BenchTangential::Edem => TangentialModel::Edem,
+            BenchTangential::LiggghtsHistory => TangentialModel::LiggghtsHistory,
+        }
+    }
+
+    /// The suffix of the model's name in the results.
+    fn suffix(self) -> &'static str {
+        match self {
+            BenchTangential::Edem => "",
+            BenchTangential::LiggghtsHistory => "+liggghts-tangential",
+        }
+    }
 }
 
 /// Whether particles may sleep in a bench run.
@@ -161,15 +191,18 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     BenchModel::Hm => (&hm, bench_bed::model_name(false)),
                     BenchModel::Plain => (&plain, "hm-plain"),
                 };
-                for ((&t, &v), &sleep) in a
+                for (((&t, &v), &sleep), &tangential) in a
                     .threads
                     .iter()
                     .flat_map(|t| a.vector.iter().map(move |v| (t, v)))
                     .flat_map(|tv| a.sleep.iter().map(move |s| (tv, s)))
+                    .flat_map(|tvs| a.tangential.iter().map(move |m| (tvs, m)))
                 {
                     let mut sim = bed.clone();
                     sim.set_vector_units(v.units());
                     sim.set_materials(soil.material_set()?)?;
+                    sim.set_tangential_model(tangential.model());
+                    let name = format!("{name}{}", tangential.suffix());
                     if *case == BenchCase::Plate {
                         bench_bed::add_plate(&mut sim, soil.steel_index())?;
                     }
@@ -181,7 +214,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                         a.warmup,
                         steps,
                         t,
-                        name,
+                        &name,
                         case.name(),
                         &label,
                     )?;

@@ -3,6 +3,29 @@
 
 use crate::dem::mesh::Vec3;
 
+/// Which rule bounds the tangential force (the tangential slot of the contact composition).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TangentialModel {
+    /// EDEM's rule, our default: the spring carried into the tangent plane keeping its length,
+    /// and the whole tangential force (spring + damping) bounded by `μ_s F_H`, `F_H` the
+    /// repulsive Hertz part.
+    #[default]
+    Edem,
+    /// LIGGGHTS-PUBLIC 3.8's `tangential history`, for cross-code checks: the spring projected
+    /// onto the tangent plane (its length not kept), only the *spring* bounded, by `μ_s |F_n|`
+    /// with `F_n` the whole normal force (elastic + damping), and the damping added on top
+    /// while the contact sticks.
+    LiggghtsHistory,
+}
+
+impl TangentialModel {
+    /// True for the default, which settings files leave out.
+    pub fn is_default(&self) -> bool {
+        *self == TangentialModel::Edem
+    }
+}
+
 /// The tangential displacement `xi` carried into the current tangent plane (normal `n`),
 /// keeping its length, so a rotating contact does not lose or gain spring energy.
 /// Written with selects, not branches, so a batch of contacts vectorises.
@@ -37,6 +60,23 @@ pub fn stick(
     damping: f64,
 ) -> (Vec3, Vec3, Vec3) {
     let xi = rotated_into_plane(xi, n) + v_t * dt;
+    let spring = -stiffness * xi;
+    (xi, spring, spring - damping * v_t)
+}
+
+/// [`stick`] as LIGGGHTS's `tangential history` does it: the increment added first, then the
+/// normal component removed (the spring's length is not kept).
+#[inline(always)]
+pub fn stick_projected(
+    xi: Vec3,
+    n: &Vec3,
+    v_t: &Vec3,
+    dt: f64,
+    stiffness: f64,
+    damping: f64,
+) -> (Vec3, Vec3, Vec3) {
+    let added = xi + v_t * dt;
+    let xi = added - n * added.dot(n);
     let spring = -stiffness * xi;
     (xi, spring, spring - damping * v_t)
 }
@@ -101,6 +141,33 @@ mod tests {
         let f = tangential_force(&mut xi, &n, &v, 1.0, 1000.0, 0.5, 2.0);
         assert!((f.norm() - 2.0).abs() < 1e-12 && f.x < 0.0);
         assert!((xi.x - 2.0 / 1000.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn liggghts_projects_the_spring_after_the_increment() {
+        // Tilted out of the plane: projected, the out-of-plane part is lost (length not kept).
+        let n = Vec3::z();
+        let (xi, spring, total) = stick_projected(
+            Vec3::new(1.0, 0.0, 1.0),
+            &n,
+            &Vec3::new(0.0, 2.0, 0.0),
+            0.5,
+            10.0,
+            3.0,
+        );
+        assert_eq!(xi, Vec3::new(1.0, 1.0, 0.0));
+        assert_eq!(spring, Vec3::new(-10.0, -10.0, 0.0));
+        assert_eq!(total, Vec3::new(-10.0, -16.0, 0.0));
+        // EDEM's rotation keeps the length: (√2, 0, 0) + (0, 1, 0).
+        let (xi, _, _) = stick(
+            Vec3::new(1.0, 0.0, 1.0),
+            &n,
+            &Vec3::new(0.0, 2.0, 0.0),
+            0.5,
+            10.0,
+            3.0,
+        );
+        assert!((xi - Vec3::new(2f64.sqrt(), 1.0, 0.0)).norm() < 1e-15);
     }
 
     #[test]

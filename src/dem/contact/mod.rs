@@ -70,6 +70,8 @@ pub struct LawConstants {
     pub factors: PairFactors,
     /// The rolling model of the run (see [`rolling::RollingModel`]).
     pub rolling: rolling::RollingModel,
+    /// The tangential model of the run (see [`mindlin::TangentialModel`]).
+    pub tangential: mindlin::TangentialModel,
 }
 
 impl LawConstants {
@@ -80,6 +82,7 @@ impl LawConstants {
             pair: *k,
             factors: *f,
             rolling: rolling::RollingModel::OwnSpin,
+            tangential: mindlin::TangentialModel::Edem,
         }
     }
 
@@ -105,7 +108,7 @@ pub struct Stick {
     pub history: Vec3,
     /// Tangential stiffness S_t, N/m.
     pub s_t: f64,
-    /// Coulomb limit μ_s F_repulsive (≥ 0), N.
+    /// Coulomb limit (≥ 0), N: μ_s F_repulsive (or μ_s |F_n| under LIGGGHTS's model).
     pub limit: f64,
     /// Repulsive normal force (Hertz part), N.
     pub repulsive: f64,
@@ -168,8 +171,16 @@ pub fn stick(lc: &LawConstants, g: &ContactGeometry, a: f64, x: f64, xi: Vec3, d
     let f_n = elastic - c_n * v_n;
     // S_t/S_n = 4G*/E* for every contact of the pair: one square root instead of two.
     let c_t = c_n * lc.factors.sqrt_st_over_sn;
-    let (history, spring, tangential) = mindlin::stick(xi, &n, &v_t, dt, s_t, c_t);
-    let limit = (lc.pair.static_friction * repulsive).max(0.0);
+    // The tangential slot: which spring update, which force is bounded, by what.
+    let liggghts = lc.tangential == mindlin::TangentialModel::LiggghtsHistory;
+    let (history, spring, tangential) = if liggghts {
+        mindlin::stick_projected(xi, &n, &v_t, dt, s_t, c_t)
+    } else {
+        mindlin::stick(xi, &n, &v_t, dt, s_t, c_t)
+    };
+    let base = if liggghts { f_n.abs() } else { repulsive };
+    let limit = (lc.pair.static_friction * base).max(0.0);
+    let bounded = if liggghts { spring } else { tangential };
     Stick {
         normal: n * f_n,
         tangential,
@@ -180,7 +191,7 @@ pub fn stick(lc: &LawConstants, g: &ContactGeometry, a: f64, x: f64, xi: Vec3, d
         limit,
         repulsive,
         // Negated on purpose: a NaN slides, as it did behind the scalar law's `t² <= limit²`.
-        slides: !(tangential.norm_squared() <= limit * limit),
+        slides: !(bounded.norm_squared() <= limit * limit),
     }
 }
 
@@ -222,7 +233,83 @@ pub fn pair_force_with(
     xi: &mut Vec3,
     dt: f64,
 ) -> Option<ContactForce> {
-    let lc = LawConstants::new(k, f);
-    let (a, x) = contact_radius(&lc, g.overlap, g.r_star)?;
-    Some(finish(&stick(&lc, g, a, x, *xi, dt), xi))
+    law_force(&LawConstants::new(k, f), g, xi, dt)
+}
+
+/// [`pair_force`] under the models of `lc`.
+#[inline]
+pub fn law_force(
+    lc: &LawConstants,
+    g: &ContactGeometry,
+    xi: &mut Vec3,
+    dt: f64,
+) -> Option<ContactForce> {
+    let (a, x) = contact_radius(lc, g.overlap, g.r_star)?;
+    Some(finish(&stick(lc, g, a, x, *xi, dt), xi))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::contact::mindlin::TangentialModel;
+
+    /// A Hertz contact (R* 2 mm, δ 2 µm) closing at 0.02 m/s, sliding sideways at 0.01 m/s,
+    /// e = 0.5, μ_s 0.5, with a tangential spring of `spring_fraction × μ_s |F_n|` already
+    /// stretched along the sliding: (force, F_H, |F_n|) under `model`.
+    fn closing_contact(model: TangentialModel, spring_fraction: f64) -> (ContactForce, f64, f64) {
+        let beta = crate::dem::material::damping_ratio(0.5);
+        let pair = PairConstants {
+            e_star: 5e7,
+            g_star: 2e7,
+            damping: 2.0 * (5.0f64 / 6.0).sqrt() * beta.abs(),
+            static_friction: 0.5,
+            rolling_friction: 0.0,
+            surface_energy: 0.0,
+        };
+        let (r_star, m_star, delta) = (2e-3, 3e-5, 2e-6);
+        let lc = LawConstants {
+            tangential: model,
+            ..LawConstants::new(&pair, &PairFactors::new(&pair))
+        };
+        let g = ContactGeometry {
+            overlap: delta,
+            normal: Vec3::z(),
+            relative_velocity: Vec3::new(0.01, 0.0, -0.02),
+            r_star,
+            m_star,
+        };
+        // The closed forms, written out independently of the law's helpers.
+        let a = (r_star * delta).sqrt();
+        let f_h = 4.0 / 3.0 * pair.e_star * r_star.sqrt() * delta.powf(1.5);
+        let c_n = pair.damping * (2.0 * pair.e_star * a * m_star).sqrt();
+        let f_n = f_h + c_n * 0.02;
+        let s_t = 8.0 * pair.g_star * a;
+        let dt = 1e-7;
+        // Stretched so that after this step's increment the spring is the asked fraction.
+        let target = spring_fraction * pair.static_friction * f_n / s_t;
+        let mut xi = Vec3::new(target - 0.01 * dt, 0.0, 0.0);
+        let c = law_force(&lc, &g, &mut xi, dt).expect("in contact");
+        (c, f_h, f_n)
+    }
+
+    #[test]
+    fn edem_bounds_the_whole_tangential_force_by_the_repulsive_part() {
+        let (c, f_h, _) = closing_contact(TangentialModel::Edem, 0.9);
+        // Spring 0.9 μ|F_n| plus damping exceeds μ F_H: it slides, on the bound.
+        assert!((c.tangential.norm() - 0.5 * f_h).abs() < 1e-9 * f_h);
+    }
+
+    #[test]
+    fn liggghts_bounds_the_spring_by_the_whole_normal_force_and_adds_damping() {
+        // Spring below μ|F_n|: it sticks, and with damping on top the force passes the bound.
+        let (c, f_h, f_n) = closing_contact(TangentialModel::LiggghtsHistory, 0.9);
+        assert!(c.tangential.norm() > 0.5 * f_n && f_n > f_h);
+        // Spring and damping both oppose the +x sliding.
+        let spring = 0.9 * 0.5 * f_n;
+        assert!(c.tangential.x < -spring);
+        // Spring beyond μ|F_n|: it slides, on μ|F_n| — above EDEM's μ F_H.
+        let (c, _, f_n) = closing_contact(TangentialModel::LiggghtsHistory, 1.2);
+        assert!((c.tangential.norm() - 0.5 * f_n).abs() < 1e-9 * f_n);
+        assert!((c.tangential.x + 0.5 * f_n).abs() < 1e-9 * f_n);
+    }
 }

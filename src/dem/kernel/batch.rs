@@ -4,7 +4,9 @@
 
 use super::law::{geometry, torques};
 use super::{BATCH, Batch, BatchIn, BatchMid, BatchOut, PairInput, PairKernel, Z, Z3, get3, set3};
-use crate::dem::contact::{self, LawConstants, jkr, rolling::RollingModel};
+use crate::dem::contact::{
+    self, LawConstants, jkr, mindlin::TangentialModel, rolling::RollingModel,
+};
 use crate::dem::kernel::Motion;
 use crate::dem::material::PairConstants;
 use crate::dem::mesh::Vec3;
@@ -227,6 +229,11 @@ impl Batch {
             (false, _) => law_loops::<HERTZ, UNIFORM, RELATIVE>(input, law, mid, out, dt, avx2),
             (true, true) => law_loops::<MIXED, UNIFORM, RELATIVE>(input, law, mid, out, dt, avx2),
         }
+        // The loops know EDEM's tangential rule only; under another (a cross-code check, the
+        // same in every law of the run) every contact takes the scalar law, which knows all.
+        if !law.tangential.is_default() {
+            self.out.scalar = [true; BATCH];
+        }
     }
 }
 
@@ -258,6 +265,7 @@ impl BatchIn {
     pub(super) fn law(&self, k: usize) -> LawConstants {
         LawConstants {
             rolling: RollingModel::OwnSpin,
+            tangential: TangentialModel::Edem,
             pair: PairConstants {
                 e_star: self.e_star[k],
                 g_star: self.g_star[k],

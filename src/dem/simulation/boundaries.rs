@@ -222,8 +222,7 @@ impl Boundaries<'_> {
                 m_star: m.m,
             };
             let lc = &self.laws[mat * self.n_mat + t.material as usize];
-            if let Some(c) = contact::pair_force_with(&lc.pair, &lc.factors, &g, &mut hist, self.dt)
-            {
+            if let Some(c) = contact::law_force(lc, &g, &mut hist, self.dt) {
                 *force += c.force;
                 *torque += -n.cross(&c.tangential) * arm
                     + rolling_torque(lc.pair.rolling_friction, c.repulsive_normal, arm, &omega);

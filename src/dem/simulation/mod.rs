@@ -14,7 +14,7 @@
 //! block-crossing pair, gathered per particle in a fixed order, so the parallel loops need no
 //! atomics and results do not depend on the thread count.
 
-use crate::dem::contact::{self, LawConstants, rolling::RollingModel};
+use crate::dem::contact::{self, LawConstants, mindlin::TangentialModel, rolling::RollingModel};
 use crate::dem::kernel::{Motion, PairToJ, Sphere, packed};
 use crate::dem::material::{MaterialSet, rayleigh_time_step};
 use crate::dem::mesh::Vec3;
@@ -52,6 +52,10 @@ pub struct SimConfig {
     /// Which spin the rolling friction opposes between particles (EDEM's own-spin standard
     /// by default; against walls and meshes the two models agree).
     pub rolling_model: RollingModel,
+    /// Which rule bounds the tangential force (EDEM's by default; LIGGGHTS's for cross-code
+    /// checks). Not stored yet: a restored run takes EDEM's.
+    #[serde(skip)]
+    pub tangential_model: TangentialModel,
 }
 
 impl SimConfig {
@@ -65,6 +69,7 @@ impl SimConfig {
             domain_max,
             max_overlap_fraction: 0.05,
             rolling_model: RollingModel::OwnSpin,
+            tangential_model: TangentialModel::Edem,
         }
     }
 }
@@ -316,7 +321,8 @@ impl Simulation {
             return Err(Error::Input {
                 file: "materials".into(),
                 message: format!(
-                    "the new material set ({} materials) differs from the system's ({}) in count or density;                      particles keep the masses of their material, so only coefficients may change",
+                    "the new material set ({} materials) differs from the system's ({}) in count or density; \
+                     particles keep the masses of their material, so only coefficients may change",
                     materials.len(),
                     self.materials.len()
                 ),

@@ -2,11 +2,20 @@
 //! of the material pairs and the overlap guard.
 
 use super::Simulation;
-use crate::dem::contact::{LawConstants, PairFactors};
+use crate::dem::contact::{LawConstants, PairFactors, mindlin::TangentialModel};
 use crate::dem::kernel::{PairKernel, PairToJ};
 use crate::error::{Error, Result};
 
 impl Simulation {
+    /// Chooses the tangential contact model of the coming steps (EDEM's by default; see
+    /// [`TangentialModel`]). It is not stored in checkpoints yet: a restored run takes EDEM's.
+    pub fn set_tangential_model(&mut self, model: TangentialModel) {
+        self.config.tangential_model = model;
+        self.forces_valid = false;
+        // Another law changes the constant forces of sleeping pairs.
+        self.wake_all();
+    }
+
     /// The pair kernel's forces into the particles (gravity first, then each row's pairs in
     /// list order) and the shares of block-crossing pairs into the scratch, for the state in
     /// the packed records; `dt_history` and `gap` as in [`Simulation::compute_forces`].
@@ -18,6 +27,7 @@ impl Simulation {
         });
         let materials = &self.materials;
         let rolling_model = self.config.rolling_model;
+        let tangential_model = self.config.tangential_model;
         let n_mat = materials.len();
         let scratch = &mut self.scratch;
         scratch.laws.clear();
@@ -25,6 +35,7 @@ impl Simulation {
             let c = materials.constants(k / n_mat, k % n_mat);
             LawConstants {
                 rolling: rolling_model,
+                tangential: tangential_model,
                 ..LawConstants::new(c, &PairFactors::new(c))
             }
         }));

@@ -60,6 +60,7 @@ impl From<SimConfigV2> for SimConfig {
             domain_max: c.domain_max,
             max_overlap_fraction: c.max_overlap_fraction,
             rolling_model: RollingModel::OwnSpin,
+            tangential_model: Default::default(),
         }
     }
 }
