@@ -54,6 +54,13 @@ pub enum Error {
         /// What happened, where, and the likely cause.
         message: String,
     },
+    /// Work sent to a cluster did not come back: a scheduler command failed, or a case kept
+    /// failing (the message names it and its log).
+    #[error("{message}")]
+    Cluster {
+        /// What failed, where its log is, and what to do.
+        message: String,
+    },
     /// A checkpoint or cache file is corrupt or from another version.
     #[error("{file}: {message}")]
     Corrupt {
@@ -74,7 +81,7 @@ impl Error {
             | Error::InvalidField { file, .. }
             | Error::Input { file, .. }
             | Error::Corrupt { file, .. } => Some(file),
-            Error::Simulation { .. } => None,
+            Error::Simulation { .. } | Error::Cluster { .. } => None,
         }
     }
 

@@ -2,13 +2,15 @@
 //!
 //! Layers (dependencies point down only):
 //! `(calibration | search) → scenario (repose, shear_box, soil_bin) → (soil, design) → dem`,
-//! with `io` (files, VTK, plots) used from the edges and `stats` a leaf. The command line
+//! with `io` (files, VTK, plots) used from the edges, `stats` a leaf and `experiment` (where a
+//! method's runs execute: here or on Slurm) a leaf the methods use. The command line
 //! (`src/cli/`) belongs to the binary, not to this library.
 
 pub mod calibration;
 pub mod dem;
 pub mod design;
 pub mod error;
+pub mod experiment;
 pub mod io;
 pub mod observe;
 pub mod scenario;

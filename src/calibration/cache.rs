@@ -7,6 +7,7 @@
 //! hand-edited file is never taken for another run's result.
 
 use crate::error::{Error, Result};
+use crate::experiment::{Executor, write_json_atomic};
 use crate::soil::SoilModel;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -109,10 +110,12 @@ pub enum Lookup {
     Corrupt(String),
 }
 
-/// A directory of cached runs, or a disabled cache that never hits.
+/// A directory of cached runs, or a disabled cache that never hits; with the executor that
+/// fills it (`crate::experiment`: this machine by default, or Slurm).
 #[derive(Debug, Clone)]
 pub struct RunCache {
     dir: Option<PathBuf>,
+    executor: Executor,
 }
 
 impl RunCache {
@@ -120,12 +123,35 @@ impl RunCache {
     pub fn new(dir: impl Into<PathBuf>) -> Self {
         RunCache {
             dir: Some(dir.into()),
+            executor: Executor::Local,
         }
     }
 
     /// A cache that stores nothing.
     pub fn disabled() -> Self {
-        RunCache { dir: None }
+        RunCache {
+            dir: None,
+            executor: Executor::Local,
+        }
+    }
+
+    /// The cache with its missing runs executed by `executor`; any but the local one needs a
+    /// directory (the results come back through it).
+    pub fn with_executor(self, executor: Executor) -> Result<Self> {
+        if self.dir.is_none() && !executor.is_local() {
+            return Err(Error::Input {
+                file: "run cache".into(),
+                message: "a cluster executor returns results through the run cache: drop \
+                          --no-cache"
+                    .into(),
+            });
+        }
+        Ok(RunCache { executor, ..self })
+    }
+
+    /// Who executes the runs missing from the cache.
+    pub fn executor(&self) -> &Executor {
+        &self.executor
     }
 
     /// The folder, if enabled.
@@ -252,13 +278,8 @@ impl RunCache {
             angle_deg,
             error,
         };
-        let text = serde_json::to_string_pretty(&entry).map_err(|e| Error::Parse {
-            file: path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-        std::fs::write(&tmp, text + "\n").map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| Error::io(&path, e))
+        // Through a temporary file and a rename: many tasks may write one shared directory.
+        write_json_atomic(&path, &entry)
     }
 }
 

@@ -450,6 +450,18 @@ pub fn calibrate_layer(
             }
         }
     }
+    if !cache.executor().is_local() {
+        // Each response's missing runs to the cluster; a point whose model is invalid fails
+        // below, as it does locally.
+        for (t, s) in scenarios.iter().enumerate() {
+            let runs: Vec<_> = jobs
+                .iter()
+                .filter(|j| j.0 == t)
+                .filter_map(|(_, _, _, real, seed)| Some((model_at(real).ok()?, layer, *seed)))
+                .collect();
+            crate::calibration::case::fill(cache, s.as_ref(), &runs, &|_| {})?;
+        }
+    }
     let done = AtomicUsize::new(0);
     let total = jobs.len();
     let observer = Mutex::new(observer);

@@ -4,6 +4,7 @@
 pub mod anova;
 pub mod box_minimise;
 pub mod cache;
+pub mod case;
 pub mod doe;
 pub mod inverse;
 pub mod joint;

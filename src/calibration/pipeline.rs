@@ -45,6 +45,11 @@ pub trait AngleOfRepose {
     /// Identifies the scenario's configuration (geometry, time limits, …) for the run cache: two
     /// scenarios with the same key must give the same angle for the same model and seed.
     fn key(&self) -> String;
+    /// The scenario as a case file holds it, so a cluster task can run it alone
+    /// ([`crate::calibration::case`]); `None` (the default): it runs on this machine only.
+    fn case(&self) -> Option<crate::calibration::case::ScenarioCase> {
+        None
+    }
 }
 
 /// Which part of the calibration a progress report is about.
@@ -357,7 +362,7 @@ pub fn calibrate(
         .iter()
         .map(|(run, _, seed)| (real_runs[*run].clone(), *seed))
         .collect();
-    let outcomes = runner.run_batch(&batch, Stage::Design);
+    let outcomes = runner.run_batch(&batch, Stage::Design)?;
     let mut observations: Vec<Observation> = jobs
         .iter()
         .zip(outcomes)
@@ -544,7 +549,7 @@ pub fn calibrate(
     let mut angles = Vec::new();
     for (seed, outcome) in seeds
         .iter()
-        .zip(runner.run_batch(&batch, Stage::Verification))
+        .zip(runner.run_batch(&batch, Stage::Verification)?)
     {
         match outcome {
             Ok((a, _)) => angles.push(a),
@@ -688,8 +693,24 @@ impl<S: AngleOfRepose + Sync, P: Observer<Progress> + Send> Runner<'_, S, P> {
         Ok(r)
     }
 
-    /// Runs `(settings, seed)` pairs in parallel, results in input order.
-    fn run_batch(&self, batch: &[(Vec<f64>, u64)], stage: Stage) -> Vec<Result<(f64, bool)>> {
+    /// Runs `(settings, seed)` pairs in parallel, results in input order; a cluster executor
+    /// first gets the batch's missing runs into the cache (its failure fails the batch).
+    fn run_batch(
+        &self,
+        batch: &[(Vec<f64>, u64)],
+        stage: Stage,
+    ) -> Result<Vec<Result<(f64, bool)>>> {
+        if !self.cache.executor().is_local() {
+            // A point whose model is invalid fails below, as it does locally.
+            let runs: Vec<_> = batch
+                .iter()
+                .filter_map(|(real, seed)| {
+                    let m = self.model_at(real).ok()?;
+                    Some((m, self.setup.layer, *seed))
+                })
+                .collect();
+            crate::calibration::case::fill(self.cache, self.scenario, &runs, &|_| {})?;
+        }
         let done = AtomicUsize::new(0);
         let from_cache = AtomicUsize::new(0);
         let total = batch.len();
@@ -700,7 +721,7 @@ impl<S: AngleOfRepose + Sync, P: Observer<Progress> + Send> Runner<'_, S, P> {
             total,
             cached: 0,
         });
-        batch
+        Ok(batch
             .par_iter()
             .map(|(real, seed)| {
                 let r = self.run_one(real, *seed);
@@ -717,7 +738,7 @@ impl<S: AngleOfRepose + Sync, P: Observer<Progress> + Send> Runner<'_, S, P> {
                 });
                 r
             })
-            .collect()
+            .collect())
     }
 }
 
@@ -784,7 +805,7 @@ fn steepest_ascent<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
         let batch: Vec<(Vec<f64>, u64)> = (0..spr).map(|s| (real.clone(), seed_of(i, s))).collect();
         let mut angles = Vec::new();
         for (s, r) in runner
-            .run_batch(&batch, Stage::SteepestAscent)
+            .run_batch(&batch, Stage::SteepestAscent)?
             .into_iter()
             .enumerate()
         {

@@ -2,6 +2,7 @@
 //! lifted cylinder) give an angle, the direct-shear box c or φ, each through [`AngleOfRepose`]
 //! (the pipeline's "one run → one number" problem; the name is historical).
 
+use crate::calibration::case::ScenarioCase;
 use crate::calibration::pipeline::AngleOfRepose;
 use crate::error::{Error, Result};
 use crate::scenario::repose::{HeapTest, HeapTestSpec, Outcome};
@@ -90,10 +91,19 @@ impl AngleOfRepose for FunnelAngle {
             v, self.require_settled, self.accept
         )
     }
+
+    fn case(&self) -> Option<ScenarioCase> {
+        Some(ScenarioCase::Heap {
+            spec: self.spec.clone(),
+            require_settled: self.require_settled,
+            accept: self.accept.clone(),
+        })
+    }
 }
 
 /// Which number of a shear test is the response.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum ShearQuantity {
     /// Mohr–Coulomb cohesion of the peak line, kPa.
     CohesionKpa,
@@ -144,5 +154,12 @@ impl AngleOfRepose for ShearResponse {
             }
         }
         format!("shear/v1 {:?} {}", self.quantity, v)
+    }
+
+    fn case(&self) -> Option<ScenarioCase> {
+        Some(ScenarioCase::Shear {
+            spec: self.spec.clone(),
+            quantity: self.quantity,
+        })
     }
 }

@@ -11,6 +11,7 @@ use subsoil::calibration::report::write_report;
 use subsoil::calibration::responses::{FunnelAngle, ShearQuantity, ShearResponse};
 use subsoil::calibration::spec::CalibrationSetup;
 use subsoil::calibration::spec::Response;
+use subsoil::experiment::{Executor, SlurmConfig, SlurmExecutor};
 use subsoil::scenario::repose::HeapTestSpec;
 use subsoil::scenario::shear_box::ShearBoxSpec;
 use subsoil::soil::SoilModel;
@@ -36,12 +37,29 @@ pub struct ScenarioArgs {
     /// Run everything afresh and store nothing.
     #[arg(long)]
     pub no_cache: bool,
+    /// Where the runs missing from the cache execute: `local` (this machine) or `slurm` (job
+    /// arrays of `subsoil run-case`, settings from --slurm-config; `docs/cluster.md`).
+    #[arg(long, value_enum, default_value = "local")]
+    pub executor: ExecutorKind,
+    /// Slurm settings (partition, account, time limit, CPUs per task, throttle), with
+    /// --executor slurm; e.g. calibration/slurm.example.json.
+    #[arg(long)]
+    pub slurm_config: Option<PathBuf>,
+}
+
+/// Where runs execute.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExecutorKind {
+    /// This machine, in parallel.
+    Local,
+    /// Slurm job arrays.
+    Slurm,
 }
 
 impl ScenarioArgs {
     /// The funnel scenario and the cache.
     pub fn load(&self) -> anyhow::Result<(FunnelAngle, RunCache)> {
-        Ok((self.heap_test(&self.funnel)?, self.cache()))
+        Ok((self.heap_test(&self.funnel)?, self.cache()?))
     }
 
     /// A heap test from a settings file.
@@ -53,13 +71,41 @@ impl ScenarioArgs {
         })
     }
 
-    /// The run cache.
-    pub fn cache(&self) -> RunCache {
-        if self.no_cache {
+    /// The run cache with its executor, checked before anything runs or is submitted.
+    pub fn cache(&self) -> anyhow::Result<RunCache> {
+        let cache = if self.no_cache {
             RunCache::disabled()
         } else {
             RunCache::new(&self.cache)
+        };
+        let executor = match (self.executor, &self.slurm_config) {
+            (ExecutorKind::Local, None) => Executor::Local,
+            (ExecutorKind::Local, Some(_)) => {
+                anyhow::bail!("--slurm-config is for --executor slurm")
+            }
+            (ExecutorKind::Slurm, None) => anyhow::bail!(
+                "--executor slurm needs --slurm-config FILE (partition, time limit, …; see \
+                 calibration/slurm.example.json)"
+            ),
+            (ExecutorKind::Slurm, Some(path)) => {
+                let config = SlurmConfig::load(path)?;
+                Executor::Slurm(
+                    SlurmExecutor::new(config)
+                        .with_context(|| format!("the Slurm settings of {}", path.display()))?,
+                )
+            }
+        };
+        let cache = cache.with_executor(executor)?;
+        if !cache.executor().is_local() {
+            // Reachable and writable before anything is submitted.
+            std::fs::create_dir_all(&self.cache).with_context(|| {
+                format!(
+                    "the run cache {} (the tasks write their results there)",
+                    self.cache.display()
+                )
+            })?;
         }
+        Ok(cache)
     }
 }
 
@@ -189,7 +235,7 @@ fn run_profile(
     profile: &MeasuredProfile,
     model: &SoilModel,
 ) -> anyhow::Result<()> {
-    let cache = a.scenario.cache();
+    let cache = a.scenario.cache()?;
     let out = a.out_dir("profile");
     let mut calibrated = model.clone();
     if let Some(r) = profile.particle_radius_mm {
@@ -281,7 +327,7 @@ fn run_profile(
 /// A joint calibration (several factors from as many responses per layer): each layer in turn,
 /// then one material file with all of them.
 fn run_joint(a: &CalibrateArgs, spec: &JointSpec, model: &SoilModel) -> anyhow::Result<()> {
-    let cache = a.scenario.cache();
+    let cache = a.scenario.cache()?;
     let out = a.out_dir("joint");
     let heap = |path: &Path| a.scenario.heap_test(path);
     let funnel = heap(&a.scenario.funnel)?;
@@ -384,7 +430,7 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
         return run_profile(&a, &profile, &model);
     }
     let setup = CalibrationSetup::load(&a.file)?;
-    let cache = a.scenario.cache();
+    let cache = a.scenario.cache()?;
     let out = a
         .out
         .clone()

@@ -9,6 +9,7 @@ mod draft_model;
 mod inspect;
 mod optimise;
 mod repose;
+mod run_case;
 mod shear;
 mod table1;
 mod till;
@@ -51,6 +52,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// How much of a saved bed or pass checkpoint is moving, by slab along travel.
     Inspect(inspect::InspectArgs),
+    /// Run one case of a cluster batch into its shared cache (what a Slurm task runs).
+    RunCase(run_case::RunCaseArgs),
     /// Analytic draft of a design from the soil's own c and φ (McKyes wedge, Godwin–Spoor crescents), by speed and component.
     DraftModel(draft_model::DraftModelArgs),
 }
@@ -61,6 +64,7 @@ pub fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Verify(a) => verify::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::RunCase(a) => run_case::run(a),
         Command::Bed(a) => bed::run(a),
         Command::Optimise(a) => optimise::run(a),
         Command::Calibrate(a) => calibrate::run(a),
