@@ -28,7 +28,7 @@ struct Cluster {
 }
 
 impl Cluster {
-    fn start() -> Option<Cluster> {
+    fn start(name: &str) -> Option<Cluster> {
         let installed = ["sbatch", "slurmctld", "slurmd", "munged"].iter().all(|c| {
             Command::new("sh")
                 .args(["-c", &format!("command -v {c}")])
@@ -44,7 +44,7 @@ impl Cluster {
             eprintln!("Slurm is not installed: the Slurm executor test is skipped");
             return None;
         }
-        let dir = tmp("cluster");
+        let dir = tmp(name);
         let out = Command::new(root().join("scripts/slurm/local-cluster.sh"))
             .arg("start")
             .env("SUBSOIL_SLURM_DIR", &dir)
@@ -180,7 +180,7 @@ fn running_task(cluster: &Cluster, driver: &mut Child) -> Option<String> {
 
 #[test]
 fn slurm_gives_the_local_bits_and_survives_a_killed_task_and_a_killed_driver() {
-    let Some(cluster) = Cluster::start() else {
+    let Some(cluster) = Cluster::start("cluster-calibration") else {
         return;
     };
     let dir = tmp("work");
@@ -305,5 +305,87 @@ fn bad_cluster_input_is_refused_before_anything_is_submitted() {
     std::fs::write(dir.join("cache"), "not a folder").unwrap();
     let e = refuse(&good, &with_fakes, &[]);
     assert!(e.contains("run cache") && e.contains("cache"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// CBSA scaled down to fit the tiny bin at 100 mm depth (as the design-search test's).
+fn small_cbsa() -> serde_json::Value {
+    let text = std::fs::read_to_string(root().join("designs/cbsa.json")).unwrap();
+    let mut d: serde_json::Value = serde_json::from_str(&text).unwrap();
+    d["name"] = "small CBSA".into();
+    d["working_depth_mm"] = 100.0.into();
+    d["shank"] = serde_json::json!({ "thickness_mm": 16.0, "width_mm": 25.0, "arc_radius_mm": 80.0,
+        "arc_angle_deg": 20.0, "height_above_surface_mm": 40.0, "bevel_mm": 5.0 });
+    d["tine"] = serde_json::json!({ "width_mm": 80.0, "length_mm": 60.0, "lift_angle_deg": 23.0,
+        "thickness_mm": 5.0, "lead_mm": 8.0 });
+    d["edge"]["top_above_surface_mm"] = 20.0.into();
+    d["grooves"]["band_mm"] = serde_json::json!([30.0, 90.0]);
+    d
+}
+
+#[test]
+fn a_comparison_through_slurm_gives_the_local_passes_bit_for_bit() {
+    let Some(cluster) = Cluster::start("cluster-compare") else {
+        return;
+    };
+    let dir = tmp("compare");
+    let design = dir.join("small.json");
+    std::fs::write(&design, small_cbsa().to_string()).unwrap();
+    let config = dir.join("slurm.json");
+    std::fs::write(&config, r#"{"partition": "local", "poll_interval_s": 0.3}"#).unwrap();
+    let compare = |out: &str, slurm: bool| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_subsoil"));
+        cmd.arg("compare")
+            .args([
+                "--preset",
+                "tiny",
+                "--seed",
+                "7",
+                "--speeds-kmh",
+                "5,7",
+                "--json",
+            ])
+            .arg("--bin")
+            .arg(root().join("calibration/soil_bin.json"))
+            .arg("--designs")
+            .arg(&design)
+            .arg("--beds")
+            .arg(dir.join("beds"))
+            .arg("--out")
+            .arg(dir.join(out))
+            .current_dir(root())
+            .env("RAYON_NUM_THREADS", "2");
+        if slurm {
+            cmd.args(["--executor", "slurm", "--slurm-config"])
+                .arg(&config)
+                .env("SLURM_CONF", &cluster.conf);
+        }
+        let out = cmd.output().unwrap();
+        assert!(
+            out.status.success(),
+            "compare failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        // Wall times differ; everything else is the pass's result.
+        for c in v["cases"].as_array_mut().unwrap() {
+            c.as_object_mut().unwrap().remove("wall_s");
+        }
+        v["cases"].clone()
+    };
+    let local = compare("local", false);
+    assert_eq!(local.as_array().unwrap().len(), 2);
+    let slurm = compare("slurm", true);
+    assert_eq!(slurm, local);
+    // Both passes ran as tasks of one array.
+    let jobs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("slurm/slurm/jobs.json")).unwrap())
+            .unwrap();
+    assert_eq!(jobs["jobs"].as_array().unwrap().len(), 1, "{jobs}");
+    assert_eq!(
+        jobs["jobs"][0]["cases"].as_array().unwrap().len(),
+        2,
+        "{jobs}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

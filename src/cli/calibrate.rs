@@ -1,5 +1,6 @@
 //! `subsoil calibrate`: calibrate one soil layer from its calibration file (`docs/calibration.md`).
 
+use super::executor::ExecutorArgs;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 use subsoil::calibration::cache::RunCache;
@@ -11,7 +12,6 @@ use subsoil::calibration::report::write_report;
 use subsoil::calibration::responses::{FunnelAngle, ShearQuantity, ShearResponse};
 use subsoil::calibration::spec::CalibrationSetup;
 use subsoil::calibration::spec::Response;
-use subsoil::experiment::{Executor, SlurmConfig, SlurmExecutor};
 use subsoil::scenario::repose::HeapTestSpec;
 use subsoil::scenario::shear_box::ShearBoxSpec;
 use subsoil::soil::SoilModel;
@@ -37,23 +37,8 @@ pub struct ScenarioArgs {
     /// Run everything afresh and store nothing.
     #[arg(long)]
     pub no_cache: bool,
-    /// Where the runs missing from the cache execute: `local` (this machine) or `slurm` (job
-    /// arrays of `subsoil run-case`, settings from --slurm-config; `docs/cluster.md`).
-    #[arg(long, value_enum, default_value = "local")]
-    pub executor: ExecutorKind,
-    /// Slurm settings (partition, account, time limit, CPUs per task, throttle), with
-    /// --executor slurm; e.g. calibration/slurm.example.json.
-    #[arg(long)]
-    pub slurm_config: Option<PathBuf>,
-}
-
-/// Where runs execute.
-#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ExecutorKind {
-    /// This machine, in parallel.
-    Local,
-    /// Slurm job arrays.
-    Slurm,
+    #[command(flatten)]
+    pub executor: ExecutorArgs,
 }
 
 impl ScenarioArgs {
@@ -78,23 +63,7 @@ impl ScenarioArgs {
         } else {
             RunCache::new(&self.cache)
         };
-        let executor = match (self.executor, &self.slurm_config) {
-            (ExecutorKind::Local, None) => Executor::Local,
-            (ExecutorKind::Local, Some(_)) => {
-                anyhow::bail!("--slurm-config is for --executor slurm")
-            }
-            (ExecutorKind::Slurm, None) => anyhow::bail!(
-                "--executor slurm needs --slurm-config FILE (partition, time limit, …; see \
-                 calibration/slurm.example.json)"
-            ),
-            (ExecutorKind::Slurm, Some(path)) => {
-                let config = SlurmConfig::load(path)?;
-                Executor::Slurm(
-                    SlurmExecutor::new(config)
-                        .with_context(|| format!("the Slurm settings of {}", path.display()))?,
-                )
-            }
-        };
+        let executor = self.executor.executor()?;
         let cache = cache.with_executor(executor)?;
         if !cache.executor().is_local() {
             // Reachable and writable before anything is submitted.

@@ -6,6 +6,7 @@ mod bench;
 mod calibrate;
 mod design;
 mod draft_model;
+mod executor;
 mod inspect;
 mod optimise;
 mod repose;

@@ -1,9 +1,45 @@
 //! `subsoil run-case FILE`: one case of a cluster batch (`docs/cluster.md`), run alone into
-//! the shared cache its file names. What a Slurm task runs; a user rarely does.
+//! the shared cache or case folder its file names. What a Slurm task runs; a user rarely does.
+//!
+//! Two kinds, told apart by the file's `format`: a calibration run
+//! (`subsoil::calibration::case`) and a tool pass of `compare` ([`PassCase`]).
 
+use super::bed::{BedArgs, bed_for};
 use anyhow::Context;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
-use subsoil::calibration::case::{CaseOutcome, run_case_file};
+use subsoil::calibration::case::{CASE_FORMAT, CaseOutcome, run_case_file};
+
+/// The `format` of a tool pass's case file.
+pub const PASS_FORMAT: &str = "subsoil-pass/1";
+
+/// One tool pass of `compare` as a case file: the bed (bin file, preset, seed, soil, beds
+/// folder: the driver has prepared it there), the design, the speed and the case folder the
+/// pass writes (`summary.json` there is its result). Paths absolute.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PassCase {
+    /// [`PASS_FORMAT`].
+    pub format: String,
+    /// Bin definition file.
+    pub bin: PathBuf,
+    /// Its preset.
+    pub preset: String,
+    /// Bed seed.
+    pub seed: u64,
+    /// Soil model in place of the preset's.
+    pub soil: Option<PathBuf>,
+    /// Folder of saved beds.
+    pub beds: PathBuf,
+    /// Design file.
+    pub design: PathBuf,
+    /// Travel speed, km/h.
+    pub speed_kmh: f64,
+    /// The case folder.
+    pub out: PathBuf,
+    /// Write the VTK series too.
+    pub vtk: bool,
+}
 
 #[derive(clap::Args, Debug)]
 pub struct RunCaseArgs {
@@ -12,6 +48,47 @@ pub struct RunCaseArgs {
 }
 
 pub fn run(a: RunCaseArgs) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(&a.file)
+        .with_context(|| format!("reading the case {}", a.file.display()))?;
+    let format = serde_json::from_str::<serde_json::Value>(&text)
+        .with_context(|| format!("{} is not JSON", a.file.display()))?["format"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    if format == PASS_FORMAT {
+        let case: PassCase = serde_json::from_str(&text)
+            .with_context(|| format!("reading the pass case {}", a.file.display()))?;
+        let bed = bed_for(&BedArgs {
+            preset: case.preset.clone(),
+            bin: case.bin.clone(),
+            seed: case.seed,
+            soil: case.soil.clone(),
+            beds: case.beds.clone(),
+            json: false,
+        })?;
+        let r = super::till::run_case(
+            &bed,
+            &case.design,
+            case.speed_kmh,
+            &case.out,
+            case.vtk,
+            false,
+        )?;
+        println!(
+            "{}: {} at {} km/h, draft {:.1} N",
+            a.file.display(),
+            r.design,
+            r.speed_kmh,
+            r.draft_n
+        );
+        return Ok(());
+    }
+    if format != CASE_FORMAT {
+        anyhow::bail!(
+            "{}: case format `{format}`; this build runs `{CASE_FORMAT}` and `{PASS_FORMAT}` (submit with the same build)",
+            a.file.display()
+        );
+    }
     let warn = |w: String| eprintln!("warning: {w}");
     let outcome = run_case_file(&a.file, &warn)
         .with_context(|| format!("running the case {}", a.file.display()))?;

@@ -1,9 +1,13 @@
 //! `subsoil till` (one design at one speed) and `subsoil compare` (the study's comparison).
 
 use super::bed::{BedArgs, bed_for};
+use super::executor::ExecutorArgs;
+use super::run_case::{PASS_FORMAT, PassCase};
 use anyhow::Context;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use subsoil::design::{build_mesh, load_design};
+use subsoil::design::{Design, build_mesh, load_design};
+use subsoil::experiment::{Executor, PendingCase, SlurmExecutor, write_json_atomic};
 use subsoil::scenario::soil_bin::bed::Bed;
 use subsoil::scenario::soil_bin::outputs::{
     FinishedCase, VtkSeriesWriter, finished_case, write_particles, write_till_outputs,
@@ -194,6 +198,8 @@ pub struct CompareArgs {
     /// Recompute finished cases.
     #[arg(long)]
     force: bool,
+    #[command(flatten)]
+    executor: ExecutorArgs,
 }
 
 pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
@@ -211,11 +217,21 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
             load_design(p).map(|d| (p.clone(), d))
         })
         .collect::<Result<_, _>>()?;
+    let executor = a.executor.executor()?;
+    if !executor.is_local() && a.force {
+        anyhow::bail!(
+            "--force with --executor slurm: remove the case folders to be recomputed instead"
+        );
+    }
     let bed = bed_for(&a.bed)?;
     let root = a
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("results/compare").join(&bed.spec.name));
+    if let Executor::Slurm(slurm) = &executor {
+        // The unfinished passes as one job array; then the loop below reuses every case.
+        submit_passes(slurm, &a, &bed, &designs, &root)?;
+    }
     let mut cases = Vec::new();
     for (path, d) in &designs {
         for &speed in &a.speeds_kmh {
@@ -242,5 +258,63 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
             println!("{md}");
         }
     }
+    Ok(())
+}
+
+/// The passes of `compare` not finished in `root` as one Slurm job array of `run-case`
+/// ([`PassCase`]); returns when each has its `summary.json` (or an error naming the ones that
+/// kept failing).
+fn submit_passes(
+    slurm: &SlurmExecutor,
+    a: &CompareArgs,
+    bed: &Bed,
+    designs: &[(PathBuf, Design)],
+    root: &Path,
+) -> anyhow::Result<()> {
+    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let work = slurm.work_dir(root);
+    let mut pending = Vec::new();
+    let mut finished_when = HashMap::new();
+    for (path, d) in designs {
+        let mesh = build_mesh(d)?;
+        for &speed in &a.speeds_kmh {
+            let dir = default_case_dir(root, d.name(), speed);
+            let inputs = pass_inputs(bed, d.name(), &mesh, d.working_depth_m(), speed);
+            if matches!(finished_case(&dir, &inputs), FinishedCase::Reusable { .. }) {
+                continue;
+            }
+            let id = format!("{}-{speed}", d.name().to_lowercase());
+            let case_path = work.join("cases").join(format!("{id}.json"));
+            write_json_atomic(
+                &case_path,
+                &PassCase {
+                    format: PASS_FORMAT.into(),
+                    bin: abs(&a.bed.bin),
+                    preset: a.bed.preset.clone(),
+                    seed: a.bed.seed,
+                    soil: a.bed.soil.as_deref().map(abs),
+                    beds: abs(&a.bed.beds),
+                    design: abs(path),
+                    speed_kmh: speed,
+                    out: abs(&dir),
+                    vtk: a.vtk,
+                },
+            )?;
+            pending.push(PendingCase {
+                id: id.clone(),
+                path: case_path,
+            });
+            finished_when.insert(id, (dir, inputs));
+        }
+    }
+    if pending.is_empty() {
+        return Ok(());
+    }
+    let finished = |c: &PendingCase| {
+        finished_when.get(&c.id).is_some_and(|(dir, inputs)| {
+            matches!(finished_case(dir, inputs), FinishedCase::Reusable { .. })
+        })
+    };
+    slurm.run(&work, &pending, &finished, &|n| eprintln!("{n}"))?;
     Ok(())
 }
