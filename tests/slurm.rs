@@ -324,7 +324,7 @@ fn small_cbsa() -> serde_json::Value {
 }
 
 #[test]
-fn a_comparison_through_slurm_gives_the_local_passes_bit_for_bit() {
+fn a_comparison_and_a_search_through_slurm_give_the_local_results_bit_for_bit() {
     let Some(cluster) = Cluster::start("cluster-compare") else {
         return;
     };
@@ -387,5 +387,74 @@ fn a_comparison_through_slurm_gives_the_local_passes_bit_for_bit() {
         2,
         "{jobs}"
     );
+
+    // A design search on the same bed: the initial design, the closing evaluations.
+    std::fs::write(
+        dir.join("search.json"),
+        serde_json::json!({
+            "name": "tiny-edge",
+            "base_design": "small.json",
+            "variables": [ { "name": "edge_scale", "bounds": [0.8, 1.2], "resolution": 0.005 } ],
+            "speeds_kmh": [7.0],
+            "preset": "tiny",
+            "bin": root().join("calibration/soil_bin.json"),
+            "bed_seed": 7,
+            "budget": 5,
+            "initial_design": { "type": "latin_hypercube", "runs": 5 },
+            "batch_size": 2,
+            "seed": 3,
+            "centre_repeats": 1,
+            "baselines": { "CBSA": "small.json" }
+        })
+        .to_string(),
+    )
+    .unwrap();
+    let optimise = |out: &str, slurm: bool| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_subsoil"));
+        cmd.arg("optimise")
+            .arg(dir.join("search.json"))
+            .arg("--json")
+            .arg("--beds")
+            .arg(dir.join("beds"))
+            .arg("--out")
+            .arg(dir.join(out))
+            .env("RAYON_NUM_THREADS", "2");
+        if slurm {
+            cmd.args(["--executor", "slurm", "--slurm-config"])
+                .arg(&config)
+                .env("SLURM_CONF", &cluster.conf);
+        }
+        let out = cmd.output().unwrap();
+        assert!(
+            out.status.success(),
+            "optimise failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        // What differs by where it ran: wall times, output paths, passes run by the driver.
+        fn strip(v: &mut serde_json::Value) {
+            match v {
+                serde_json::Value::Object(m) => {
+                    for k in ["wall_s", "new_evaluations", "best_design"] {
+                        m.remove(k);
+                    }
+                    m.values_mut().for_each(strip);
+                }
+                serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+                _ => {}
+            }
+        }
+        strip(&mut v);
+        v
+    };
+    let local = optimise("search-local", false);
+    let slurm = optimise("search-slurm", true);
+    assert_eq!(slurm, local);
+    let jobs: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("search-slurm/slurm/jobs.json")).unwrap(),
+    )
+    .unwrap();
+    // The initial design as one array, the closing evaluations as another.
+    assert!(jobs["jobs"].as_array().unwrap().len() >= 2, "{jobs}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,11 +1,12 @@
 //! `subsoil optimise`: the design search of a search file (`docs/physics.md#design-search`).
 
+use super::executor::ExecutorArgs;
 use anyhow::Context;
 use std::path::PathBuf;
 use subsoil::observe::Event;
 use subsoil::scenario::soil_bin::tool_pass::PassEvent;
 use subsoil::search::design_search::{
-    DesignSearch, SearchEvent, SearchOutcome, SearchPaths, run_design_search,
+    DesignSearch, SearchEvent, SearchOutcome, SearchPaths, run_design_search_on,
 };
 
 #[derive(clap::Args, Debug)]
@@ -31,9 +32,12 @@ pub struct OptimiseArgs {
     /// Print one JSON document on stdout.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    executor: ExecutorArgs,
 }
 
 pub fn run(a: OptimiseArgs) -> anyhow::Result<()> {
+    let executor = a.executor.executor()?;
     let mut search = DesignSearch::load(&a.search)?;
     if let Some(b) = a.budget {
         search.file.budget = b;
@@ -82,7 +86,7 @@ pub fn run(a: OptimiseArgs) -> anyhow::Result<()> {
         )),
         SearchEvent::Done { .. } => pb.inc(1),
     };
-    let outcome = run_design_search(&search, &paths, progress)
+    let outcome = run_design_search_on(&search, &paths, &executor, progress)
         .with_context(|| format!("design search {}", a.search.display()))?;
     pb.finish_and_clear();
     if a.json {

@@ -1,14 +1,16 @@
 //! `subsoil run-case FILE`: one case of a cluster batch (`docs/cluster.md`), run alone into
 //! the shared cache or case folder its file names. What a Slurm task runs; a user rarely does.
 //!
-//! Two kinds, told apart by the file's `format`: a calibration run
-//! (`subsoil::calibration::case`) and a tool pass of `compare` ([`PassCase`]).
+//! Three kinds, told apart by the file's `format`: a calibration run
+//! (`subsoil::calibration::case`), a tool pass of `compare` ([`PassCase`]) and an evaluation of
+//! the design search (`subsoil::search::design_search::run_search_case`).
 
 use super::bed::{BedArgs, bed_for};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use subsoil::calibration::case::{CASE_FORMAT, CaseOutcome, run_case_file};
+use subsoil::search::design_search::{SEARCH_CASE_FORMAT, run_search_case};
 
 /// The `format` of a tool pass's case file.
 pub const PASS_FORMAT: &str = "subsoil-pass/1";
@@ -83,9 +85,15 @@ pub fn run(a: RunCaseArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
+    if format == SEARCH_CASE_FORMAT {
+        run_search_case(&a.file)
+            .with_context(|| format!("running the search case {}", a.file.display()))?;
+        println!("{}: evaluated", a.file.display());
+        return Ok(());
+    }
     if format != CASE_FORMAT {
         anyhow::bail!(
-            "{}: case format `{format}`; this build runs `{CASE_FORMAT}` and `{PASS_FORMAT}` (submit with the same build)",
+            "{}: case format `{format}`; this build runs `{CASE_FORMAT}`, `{PASS_FORMAT}` and `{SEARCH_CASE_FORMAT}` (submit with the same build)",
             a.file.display()
         );
     }

@@ -21,17 +21,20 @@
 //! - Baselines (CSS, CBSH, CBSA) run at the same speeds on the same bed; a baseline that is a
 //!   member of the searched family shares the cache entry of that point.
 
+mod case;
 mod evaluate;
 mod outputs;
 
 use super::surrogate::{InitialDesign, Role, StopReason, SurrogateConfig, minimise};
 use crate::design::{Design, DesignVariable, load_design};
 use crate::error::{Error, Result};
+use crate::experiment::Executor;
 use crate::observe::{Event, Observer};
 use crate::scenario::soil_bin::bed::prepared_bed;
 use crate::scenario::soil_bin::spec::BinSpec;
 use crate::scenario::soil_bin::tool_pass::PassEvent;
-use evaluate::{Case, EvaluationRecord, Evaluator, SearchObjective};
+pub use case::{SEARCH_CASE_FORMAT, run_search_case};
+use evaluate::{Case, EvaluationRecord, Evaluator, Remote, SearchObjective};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -594,6 +597,19 @@ impl DesignSearch {
 pub fn run_design_search(
     search: &DesignSearch,
     paths: &SearchPaths,
+    observer: impl for<'e> Observer<SearchEvent<'e>>,
+) -> Result<SearchOutcome> {
+    run_design_search_on(search, paths, &Executor::Local, observer)
+}
+
+/// [`run_design_search`] with its evaluations executed by `executor`: with Slurm, each batch
+/// the optimiser asks for, and then the closing evaluations (the answer, the noise repeats, the
+/// base and baselines), go to the cluster as one array first (`docs/cluster.md`) and are read
+/// back from the search's cache.
+pub fn run_design_search_on(
+    search: &DesignSearch,
+    paths: &SearchPaths,
+    executor: &Executor,
     mut observer: impl for<'e> Observer<SearchEvent<'e>>,
 ) -> Result<SearchOutcome> {
     let observer: &mut SearchObserver = &mut observer;
@@ -613,7 +629,15 @@ pub fn run_design_search(
     // Resume: every cached point of this search's family becomes history the optimiser reuses.
     let previous = evaluator.cached_history()?;
     let config = search.surrogate_config();
-    let mut objective = SearchObjective::new(&evaluator, observer);
+    let remote = match executor {
+        Executor::Local => None,
+        Executor::Slurm(slurm) => Some(Remote {
+            slurm,
+            search,
+            paths,
+        }),
+    };
+    let mut objective = SearchObjective::new(&evaluator, observer, remote);
     let result = minimise(&config, &mut objective, &previous)?;
     let mut new_evaluations = objective.new_runs;
     let mut run = |case: Case, observer: &mut SearchObserver<'_>| -> Result<EvaluationRecord> {
@@ -636,7 +660,46 @@ pub fn run_design_search(
         });
     }
     let best_x = search.snapped(&result.surrogate_optimum);
-    let best_record = run(evaluator.point_case(&best_x, 0.0, "best")?, observer)?;
+    // The closing evaluations: the answer; noise (the box centre, then the same design
+    // shifted sideways by fractions of a diameter); the base and the baselines.
+    let best_case = evaluator.point_case(&best_x, 0.0, "best")?;
+    let centre = search.snapped(&search.centre());
+    let diameter = 2.0 * bed.spec.radius();
+    let repeats = if f.centre_repeats > 0 {
+        f.centre_repeats + 1
+    } else {
+        0
+    };
+    let noise_cases: Vec<(String, Case)> = (0..repeats)
+        .map(|r| {
+            let offset = diameter * r as f64 / repeats as f64;
+            let label = format!("centre repeat {r}");
+            let case = evaluator.point_case(&centre, offset, &label)?;
+            Ok((label, case))
+        })
+        .collect::<Result<_>>()?;
+    let outside_case = |design: &Design, name: &str| -> Result<Case> {
+        match search.family_point(design) {
+            Some(x) => evaluator.point_case(&x, 0.0, name),
+            None => Ok(evaluator.design_case(design, name)),
+        }
+    };
+    let base_case = outside_case(&search.base, "base")?;
+    let baseline_cases: Vec<(String, Case)> = search
+        .baselines
+        .iter()
+        .map(|(name, design)| Ok((name.clone(), outside_case(design, name)?)))
+        .collect::<Result<_>>()?;
+    if let Some(r) = remote {
+        let all: Vec<&Case> = std::iter::once(&best_case)
+            .chain(noise_cases.iter().map(|(_, c)| c))
+            .chain(std::iter::once(&base_case))
+            .chain(baseline_cases.iter().map(|(_, c)| c))
+            .collect();
+        case::fill(r.slurm, search, paths, &evaluator, &all)?;
+    }
+
+    let best_record = run(best_case, observer)?;
     let best = evaluator.report(&best_record, "best");
     let best_observed = history
         .get(result.best_observed.index)
@@ -649,38 +712,23 @@ pub fn run_design_search(
             message: "the optimiser's best observation is missing from its history".into(),
         })?;
 
-    // Noise: the box centre, then the same design shifted sideways by fractions of a diameter.
-    let centre = search.snapped(&search.centre());
-    let diameter = 2.0 * bed.spec.radius();
     let mut noise_samples = Vec::new();
     let mut extra = Vec::new();
-    if f.centre_repeats > 0 {
-        for r in 0..=f.centre_repeats {
-            let offset = diameter * r as f64 / (f.centre_repeats + 1) as f64;
-            let label = format!("centre repeat {r}");
-            let record = run(evaluator.point_case(&centre, offset, &label)?, observer)?;
-            let report = evaluator.report(&record, &label);
-            noise_samples.push(report.objective_n);
-            extra.push(("noise".to_string(), record.lateral_offset_mm, report));
-        }
+    for (label, case) in noise_cases {
+        let record = run(case, observer)?;
+        let report = evaluator.report(&record, &label);
+        noise_samples.push(report.objective_n);
+        extra.push(("noise".to_string(), record.lateral_offset_mm, report));
     }
     let noise_sd_n = (noise_samples.len() > 1).then(|| sample_sd(&noise_samples));
 
-    let base_case = match search.family_point(&search.base) {
-        Some(x) => evaluator.point_case(&x, 0.0, "base")?,
-        None => evaluator.design_case(&search.base, "base"),
-    };
     let base = evaluator.report(&run(base_case, observer)?, "base");
     extra.push(("base".to_string(), 0.0, base.clone()));
     let mut baselines = BTreeMap::new();
-    for (name, design) in &search.baselines {
-        let case = match search.family_point(design) {
-            Some(x) => evaluator.point_case(&x, 0.0, name)?,
-            None => evaluator.design_case(design, name),
-        };
-        let report = evaluator.report(&run(case, observer)?, name);
+    for (name, case) in baseline_cases {
+        let report = evaluator.report(&run(case, observer)?, &name);
         extra.push(("baseline".to_string(), 0.0, report.clone()));
-        baselines.insert(name.clone(), report);
+        baselines.insert(name, report);
     }
 
     let advantage = base.objective_n - best.objective_n;

@@ -130,11 +130,11 @@ pub struct EvaluationRecord {
 
 /// A design to evaluate and the name of its cache file.
 pub(super) struct Case {
-    key: String,
-    label: String,
-    design: Design,
-    x: Option<Vec<f64>>,
-    lateral_offset_m: f64,
+    pub(super) key: String,
+    pub(super) label: String,
+    pub(super) design: Design,
+    pub(super) x: Option<Vec<f64>>,
+    pub(super) lateral_offset_m: f64,
 }
 
 /// A stable fingerprint of `text` ([`crate::dem::Fingerprint`]; std's hasher may change
@@ -257,6 +257,22 @@ impl<'a> Evaluator<'a> {
             && r.bed == self.bed_id
             && r.lateral_offset_mm == case.lateral_offset_m * 1e3)
             .then_some(r)
+    }
+
+    /// Whether the cache holds `case` at every speed of the search (nothing left to run).
+    pub(super) fn is_finished(&self, case: &Case) -> bool {
+        let geometry = fingerprint(&format!(
+            "{}|{:016x}",
+            geometry_json(&case.design),
+            bits(case.lateral_offset_m)
+        ));
+        self.cached(case, &geometry).is_some_and(|r| {
+            self.search
+                .file
+                .speeds_kmh
+                .iter()
+                .all(|s| r.passes.iter().any(|p| p.speed_kmh == *s))
+        })
     }
 
     /// The record of `case`: from memory, from the cache, or by running the missing passes.
@@ -456,20 +472,44 @@ pub(super) struct SearchObjective<'e, 'a, 'p> {
     observer: &'p mut SearchObserver<'p>,
     /// Tool-pass evaluations run so far.
     pub(super) new_runs: usize,
+    /// Where a batch's missing evaluations run first (Slurm), if not here.
+    remote: Option<Remote<'e>>,
+}
+
+/// A cluster executor with what its case files need.
+#[derive(Clone, Copy)]
+pub(super) struct Remote<'r> {
+    pub(super) slurm: &'r crate::experiment::SlurmExecutor,
+    pub(super) search: &'r DesignSearch,
+    pub(super) paths: &'r super::SearchPaths,
 }
 
 impl<'e, 'a, 'p> SearchObjective<'e, 'a, 'p> {
-    pub(super) fn new(evaluator: &'e Evaluator<'a>, observer: &'p mut SearchObserver<'p>) -> Self {
+    pub(super) fn new(
+        evaluator: &'e Evaluator<'a>,
+        observer: &'p mut SearchObserver<'p>,
+        remote: Option<Remote<'e>>,
+    ) -> Self {
         SearchObjective {
             evaluator,
             observer,
             new_runs: 0,
+            remote,
         }
     }
 }
 
 impl BatchObjective for SearchObjective<'_, '_, '_> {
     fn evaluate_batch(&mut self, points: &[Vec<f64>]) -> Result<Vec<f64>> {
+        if let Some(r) = self.remote {
+            // The whole batch as one array first; below, every point is then a cached one.
+            let cases: Vec<Case> = points
+                .iter()
+                .map(|x| self.evaluator.point_case(x, 0.0, "candidate"))
+                .collect::<Result<_>>()?;
+            let refs: Vec<&Case> = cases.iter().collect();
+            super::case::fill(r.slurm, r.search, r.paths, self.evaluator, &refs)?;
+        }
         points
             .iter()
             .map(|x| {
