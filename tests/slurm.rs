@@ -308,6 +308,23 @@ fn bad_cluster_input_is_refused_before_anything_is_submitted() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Runs `cmd` (a `--json` command), through Slurm where `slurm` is given; its JSON document.
+fn json_of(mut cmd: Command, slurm: Option<(&Cluster, &Path)>, what: &str) -> serde_json::Value {
+    cmd.env("RAYON_NUM_THREADS", "2");
+    if let Some((cluster, config)) = slurm {
+        cmd.args(["--executor", "slurm", "--slurm-config"])
+            .arg(config)
+            .env("SLURM_CONF", &cluster.conf);
+    }
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{what} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// CBSA scaled down to fit the tiny bin at 100 mm depth (as the design-search test's).
 fn small_cbsa() -> serde_json::Value {
     let text = std::fs::read_to_string(root().join("designs/cbsa.json")).unwrap();
@@ -353,20 +370,12 @@ fn a_comparison_and_a_search_through_slurm_give_the_local_results_bit_for_bit() 
             .arg(dir.join("beds"))
             .arg("--out")
             .arg(dir.join(out))
-            .current_dir(root())
-            .env("RAYON_NUM_THREADS", "2");
-        if slurm {
-            cmd.args(["--executor", "slurm", "--slurm-config"])
-                .arg(&config)
-                .env("SLURM_CONF", &cluster.conf);
-        }
-        let out = cmd.output().unwrap();
-        assert!(
-            out.status.success(),
-            "compare failed: {}",
-            String::from_utf8_lossy(&out.stderr)
+            .current_dir(root());
+        let mut v = json_of(
+            cmd,
+            slurm.then_some((&cluster, config.as_path())),
+            "compare",
         );
-        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         // Wall times differ; everything else is the pass's result.
         for c in v["cases"].as_array_mut().unwrap() {
             c.as_object_mut().unwrap().remove("wall_s");
@@ -417,20 +426,12 @@ fn a_comparison_and_a_search_through_slurm_give_the_local_results_bit_for_bit() 
             .arg("--beds")
             .arg(dir.join("beds"))
             .arg("--out")
-            .arg(dir.join(out))
-            .env("RAYON_NUM_THREADS", "2");
-        if slurm {
-            cmd.args(["--executor", "slurm", "--slurm-config"])
-                .arg(&config)
-                .env("SLURM_CONF", &cluster.conf);
-        }
-        let out = cmd.output().unwrap();
-        assert!(
-            out.status.success(),
-            "optimise failed: {}",
-            String::from_utf8_lossy(&out.stderr)
+            .arg(dir.join(out));
+        let mut v = json_of(
+            cmd,
+            slurm.then_some((&cluster, config.as_path())),
+            "optimise",
         );
-        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         // What differs by where it ran: wall times, output paths, passes run by the driver.
         fn strip(v: &mut serde_json::Value) {
             match v {

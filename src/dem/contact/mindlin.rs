@@ -59,7 +59,17 @@ pub fn stick(
     stiffness: f64,
     damping: f64,
 ) -> (Vec3, Vec3, Vec3) {
-    let xi = rotated_into_plane(xi, n) + v_t * dt;
+    with_forces(
+        rotated_into_plane(xi, n) + v_t * dt,
+        v_t,
+        stiffness,
+        damping,
+    )
+}
+
+/// The new displacement `xi` with its spring force and the total (spring + damping) force.
+#[inline(always)]
+fn with_forces(xi: Vec3, v_t: &Vec3, stiffness: f64, damping: f64) -> (Vec3, Vec3, Vec3) {
     let spring = -stiffness * xi;
     (xi, spring, spring - damping * v_t)
 }
@@ -76,9 +86,7 @@ pub fn stick_projected(
     damping: f64,
 ) -> (Vec3, Vec3, Vec3) {
     let added = xi + v_t * dt;
-    let xi = added - n * added.dot(n);
-    let spring = -stiffness * xi;
-    (xi, spring, spring - damping * v_t)
+    with_forces(added - n * added.dot(n), v_t, stiffness, damping)
 }
 
 /// A sliding contact: the force sits on the bound `limit` along the spring's direction, the
