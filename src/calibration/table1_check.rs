@@ -192,8 +192,11 @@ pub fn measured_angles(
     layer: usize,
     seeds: &[u64],
 ) -> Result<(Vec<f64>, Vec<String>)> {
-    let to_fill: Vec<_> = seeds.iter().map(|&s| (model.clone(), layer, s)).collect();
-    crate::calibration::case::fill(cache, scenario, &to_fill, &|_| {})?;
+    if !cache.executor().is_local() {
+        // The missing runs to the cluster first (the other methods guard the same way).
+        let to_fill: Vec<_> = seeds.iter().map(|&s| (model.clone(), layer, s)).collect();
+        crate::calibration::case::fill(cache, scenario, &to_fill, &|_| {})?;
+    }
     let runs: Vec<(Result<f64>, Vec<String>)> = seeds
         .par_iter()
         .map(|&seed| {
