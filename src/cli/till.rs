@@ -10,7 +10,8 @@ use subsoil::design::{Design, build_mesh, load_design};
 use subsoil::experiment::{Executor, PendingCase, SlurmExecutor, write_json_atomic};
 use subsoil::scenario::soil_bin::bed::Bed;
 use subsoil::scenario::soil_bin::outputs::{
-    FinishedCase, VtkSeriesWriter, finished_case, write_particles, write_till_outputs,
+    FinishedCase, VtkSeriesWriter, finished_case, read_forces_csv, write_particles,
+    write_till_outputs,
 };
 use subsoil::scenario::soil_bin::tool_pass::{PassEvent, TillResult, pass_inputs, run_tool_pass};
 
@@ -233,6 +234,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         submit_passes(slurm, &a, &bed, &designs, &root)?;
     }
     let mut cases = Vec::new();
+    let mut series = Vec::new();
     for (path, d) in &designs {
         for &speed in &a.speeds_kmh {
             let dir = default_case_dir(&root, d.name(), speed);
@@ -241,10 +243,21 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
                 print_result(&r);
             }
             cases.push(r);
+            // Every finished case keeps its records; they pair the designs on the shared bed.
+            let forces = dir.join("forces.csv");
+            series.push(
+                read_forces_csv(&forces)
+                    .with_context(|| format!("reading {}", forces.display()))?,
+            );
         }
     }
     let wall_s = started.elapsed().as_secs_f64();
-    subsoil::scenario::soil_bin::comparison::write_comparison(&root, &bed.spec.name, &cases)?;
+    subsoil::scenario::soil_bin::comparison::write_comparison(
+        &root,
+        &bed.spec.name,
+        &cases,
+        &series,
+    )?;
     if a.bed.json {
         let doc = serde_json::json!({ "preset": bed.spec.name, "cases": cases, "wall_s": wall_s });
         println!("{}", serde_json::to_string_pretty(&doc)?);

@@ -10,10 +10,14 @@
 //! - Ad, Ae, d, q, w: one value per pass, so letters only where every cell at the speed has
 //!   ≥ 2 passes (Tukey's HSD as for the draft).
 
-use super::tool_pass::TillResult;
+use super::paired::{PairedDifference, paired_differences};
+use super::tool_pass::{ForceSample, TillResult};
 use crate::error::{Error, Result};
 use crate::io::plot::{Series, grouped_bars_with_errors, line_chart};
-use crate::stats::{Pairwise, TwoWayAnova, games_howell, tukey_hsd, two_way_anova};
+use crate::stats::{
+    Pairwise, TwoWayAnova, beds_for_paired_difference, detectable_difference, games_howell,
+    passes_for_difference, tukey_hsd, two_way_anova,
+};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -21,6 +25,10 @@ use std::path::Path;
 pub const REFERENCE_DESIGN: &str = "CSS";
 /// Simultaneous confidence of the intervals and letters.
 pub const CONFIDENCE: f64 = 0.95;
+/// The draft difference replication is planned for, as a fraction of CSS's draft.
+pub const PLANNED_DIFFERENCE: f64 = 0.05;
+/// Probability of detecting it that replication is planned for.
+pub const PLANNED_POWER: f64 = 0.8;
 /// Normal quantile of the draft plot's error bars (±1.96 SE: 95 % for one mean).
 const ERROR_BAR_Z: f64 = 1.96;
 
@@ -197,7 +205,14 @@ fn csv_number(v: Option<f64>, decimals: usize) -> String {
 }
 
 /// Writes `comparison.csv`, `comparison.md`, `draft.png` and `disturbance.png` into `dir`.
-pub fn write_comparison(dir: &Path, preset: &str, cases: &[TillResult]) -> Result<()> {
+/// Writes the comparison of `cases` into `dir`; `series[i]`, the force records of `cases[i]`
+/// (may be empty), give the paired differences on a shared bed.
+pub fn write_comparison(
+    dir: &Path,
+    preset: &str,
+    cases: &[TillResult],
+    series: &[Vec<ForceSample>],
+) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut designs: Vec<String> = Vec::new();
     let mut speeds: Vec<f64> = Vec::new();
@@ -449,6 +464,10 @@ pub fn write_comparison(dir: &Path, preset: &str, cases: &[TillResult]) -> Resul
         );
     }
     md.push_str(&anova_section(&designs, &cells));
+    let paired = paired_differences(cases, series, REFERENCE_DESIGN, CONFIDENCE);
+    write_paired_csv(&dir.join("paired.csv"), &paired)?;
+    md.push_str(&paired_section(&paired));
+    md.push_str(&replication_section(&speeds, &cells, reference, &paired));
     std::fs::write(dir.join("comparison.md"), md).map_err(|e| Error::io(dir, e))?;
 
     let groups: Vec<String> = speeds.iter().map(|s| format!("{s} km/h")).collect();
@@ -510,6 +529,188 @@ pub fn write_comparison(dir: &Path, preset: &str, cases: &[TillResult]) -> Resul
 }
 
 /// The draft's two-way ANOVA (design × speed) as a Markdown section.
+/// The scatter of one pass's draft at a speed, and where it comes from: the pooled sd between
+/// the passes of a cell where some cell has replicates, else the root mean square of the
+/// passes' batch-means SEs (the noise within a pass: a lower bound of the scatter between beds).
+fn pass_scatter(row: &[Option<Cell>]) -> Option<(f64, &'static str)> {
+    let cells: Vec<&Cell> = row.iter().flatten().collect();
+    let df: usize = cells.iter().map(|c| c.r().saturating_sub(1)).sum();
+    if df > 0 {
+        let ss: f64 = cells.iter().map(|c| c.within_ss(|p| p.draft_n)).sum();
+        return Some(((ss / df as f64).sqrt(), "sd between passes"));
+    }
+    let se: Vec<f64> = cells
+        .iter()
+        .filter_map(|c| c.passes[0].draft_se_n)
+        .collect();
+    (!se.is_empty()).then(|| {
+        let ms = se.iter().map(|v| v * v).sum::<f64>() / se.len() as f64;
+        (ms.sqrt(), "rms batch-means SE of one pass")
+    })
+}
+
+/// How many passes per case would detect a [`PLANNED_DIFFERENCE`] in draft, from the noise
+/// measured at each speed ([`crate::stats::power`]).
+fn replication_section(
+    speeds: &[f64],
+    cells: &[Vec<Option<Cell>>],
+    reference: Option<usize>,
+    paired: &[PairedDifference],
+) -> String {
+    let alpha = 1.0 - CONFIDENCE;
+    let mut md = format!(
+        "\n## Replication needed\n\nPasses per design and speed that would detect a draft difference \
+         of {:.0} % of CSS's between two designs (two-sided, α = {alpha:.2}, power {:.0} %; one \
+         pair's test — a simultaneous comparison of three designs needs somewhat more), from the \
+         scatter of one pass measured here. Where that scatter is the noise within a pass, the \
+         scatter between beds can only add to it. The last column plans for designs compared \
+         paired on shared beds (every design through each bed, as here), from the rms standard \
+         error of one bed's paired difference: that counts the noise within a bed, not a \
+         difference that changes from bed to bed.\n\n\
+         | speed (km/h) | scatter of one pass (N) | from | {:.0} % of CSS (N) | passes per case | \
+         smallest difference detectable now | beds, paired |\n|---|---|---|---|---|---|---|\n",
+        100.0 * PLANNED_DIFFERENCE,
+        100.0 * PLANNED_POWER,
+        100.0 * PLANNED_DIFFERENCE,
+    );
+    for (s, row) in cells.iter().enumerate() {
+        let Some((sigma, source)) = pass_scatter(row) else {
+            continue;
+        };
+        let present: Vec<&Cell> = row.iter().flatten().collect();
+        let base = match reference.and_then(|r| row[r].as_ref()) {
+            Some(c) => c.mean(|p| p.draft_n),
+            None => {
+                present.iter().map(|c| c.mean(|p| p.draft_n)).sum::<f64>() / present.len() as f64
+            }
+        };
+        let delta = PLANNED_DIFFERENCE * base;
+        let now = present.iter().map(|c| c.r()).min().unwrap_or(1);
+        let (Ok(n), Ok(mdd)) = (
+            passes_for_difference(sigma, delta, alpha, PLANNED_POWER),
+            detectable_difference(sigma, now, alpha, PLANNED_POWER),
+        ) else {
+            continue;
+        };
+        let se: Vec<f64> = paired
+            .iter()
+            .filter(|d| d.speed_kmh == speeds[s])
+            .map(|d| d.se_n)
+            .collect();
+        let beds = (!se.is_empty())
+            .then(|| {
+                let rms = (se.iter().map(|v| v * v).sum::<f64>() / se.len() as f64).sqrt();
+                beds_for_paired_difference(rms, delta, alpha, PLANNED_POWER).ok()
+            })
+            .flatten()
+            .map_or("—".to_string(), |n| n.to_string());
+        let _ = writeln!(
+            md,
+            "| {} | {sigma:.0} | {source} | {delta:.0} | {n} | {mdd:.0} N ({:.1} %) with {now} | {beds} |",
+            speeds[s],
+            100.0 * mdd / base
+        );
+    }
+    md
+}
+
+/// `paired.csv`: one row per paired difference (none: the file is not written).
+fn write_paired_csv(path: &Path, paired: &[PairedDifference]) -> Result<()> {
+    if paired.is_empty() {
+        return Ok(());
+    }
+    let err = |e: csv::Error| Error::Input {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let mut w = csv::Writer::from_path(path).map_err(err)?;
+    w.write_record([
+        "design",
+        "speed_kmh",
+        "seed",
+        "records",
+        "window_t0_s",
+        "window_t1_s",
+        "css_draft_n",
+        "difference_n",
+        "difference_se_n",
+        "difference_se_df",
+        "conservative",
+        "comparisons",
+        "interval_lo_n",
+        "interval_hi_n",
+        "p_bonferroni",
+    ])
+    .map_err(err)?;
+    for d in paired {
+        w.write_record([
+            d.design.clone(),
+            d.speed_kmh.to_string(),
+            d.seed.to_string(),
+            d.samples.to_string(),
+            format!("{:.6}", d.window_s[0]),
+            format!("{:.6}", d.window_s[1]),
+            format!("{:.3}", d.reference_n),
+            format!("{:.3}", d.mean_n),
+            format!("{:.3}", d.se_n),
+            d.df.to_string(),
+            d.conservative.to_string(),
+            d.comparisons.to_string(),
+            format!("{:.3}", d.interval_n[0]),
+            format!("{:.3}", d.interval_n[1]),
+            format!("{:.6}", d.p),
+        ])
+        .map_err(err)?;
+    }
+    w.flush().map_err(|e| Error::io(path, e))
+}
+
+/// The paired differences against CSS on the shared bed ([`super::paired`]).
+fn paired_section(paired: &[PairedDifference]) -> String {
+    if paired.is_empty() {
+        return String::new();
+    }
+    let mut md = format!(
+        "\n## Paired on the shared bed\n\nEvery design went through the same bed at each speed, \
+         so its force records line up with CSS's, time for time. Design − CSS record by record \
+         over the two passes' common steady window: what the bed does to the draft (a denser \
+         patch, the rise as the soil ahead is pushed towards the far wall) cancels, and the \
+         difference's batch-means SE is that of the difference series. {:.0} % intervals, \
+         Bonferroni over the designs at a speed. The verdict holds for this bed; replicate beds \
+         say whether it holds for others.\n\n\
+         | speed (km/h) | design | records | window (s) | CSS there (N) | design − CSS (N) | \
+         % of CSS | interval (N) | p | verdict |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        100.0 * CONFIDENCE
+    );
+    for d in paired {
+        let verdict = if d.interval_n[1] < 0.0 {
+            "lower draft"
+        } else if d.interval_n[0] > 0.0 {
+            "higher draft"
+        } else {
+            "no difference resolved"
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {:.3}–{:.3} | {:.0} | {} ± {:.0}{} | {} | [{}, {}] | {} | {verdict} |",
+            d.speed_kmh,
+            d.design,
+            d.samples,
+            d.window_s[0],
+            d.window_s[1],
+            d.reference_n,
+            signed(d.mean_n, 0),
+            d.se_n,
+            if d.conservative { " †" } else { "" },
+            signed(100.0 * d.mean_n / d.reference_n, 1),
+            signed(d.interval_n[0], 0),
+            signed(d.interval_n[1], 0),
+            p_value(d.p).trim_start_matches("= "),
+        );
+    }
+    md
+}
+
 fn anova_section(designs: &[String], cells: &[Vec<Option<Cell>>]) -> String {
     let mut md = String::from("## Two-way ANOVA of the draft (design × speed)\n\n");
     let table: Option<Vec<Vec<Vec<f64>>>> = (0..designs.len())
@@ -605,6 +806,68 @@ mod tests {
     }
 
     #[test]
+    fn replication_is_planned_from_the_measured_noise() {
+        let dir = temp_dir("replication");
+        let cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
+        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+        // σ = 100 N, δ = 5 % of 1600 = 80 N: 2 (2.8016 · 100 / 80)² = 24.5 → 25 passes; one pass
+        // detects 2.8016 · 100 · √2 = 396 N = 24.8 % of 1600.
+        let row = md
+            .lines()
+            .find(|l| l.starts_with("| 3 | 100 |"))
+            .unwrap_or_else(|| panic!("{md}"));
+        assert!(
+            row.contains("| 80 | 25 | 396 N (24.8 %) with 1 | — |"),
+            "{row}"
+        );
+        assert!(!md.contains("Paired on the shared bed") && !dir.join("paired.csv").exists());
+        // With the records: CBSH 30 N below CSS on the same bed, CBSA level with it.
+        use crate::scenario::soil_bin::paired::tests::shifted;
+        use crate::scenario::soil_bin::tool_pass::tests::records;
+        let series: Vec<_> = (0..9u64)
+            .map(|i| match i / 3 {
+                0 => records(i % 3),
+                1 => shifted(i % 3, -30.0, 10 + i),
+                _ => shifted(i % 3, 0.0, 10 + i),
+            })
+            .collect();
+        write_comparison(&dir, "quick", &cases, &series).unwrap();
+        let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+        let h3 = md
+            .lines()
+            .find(|l| l.starts_with("| 3 | CBSH | 61 |"))
+            .unwrap_or_else(|| panic!("{md}"));
+        assert!(h3.ends_with("| lower draft |"), "{h3}");
+        let a3 = md
+            .lines()
+            .find(|l| l.starts_with("| 3 | CBSA | 61 |"))
+            .unwrap();
+        assert!(a3.ends_with("| no difference resolved |"), "{a3}");
+        assert_eq!(
+            csv::Reader::from_path(dir.join("paired.csv"))
+                .unwrap()
+                .records()
+                .count(),
+            6
+        );
+        // Paired SEs of a few N: one bed resolves 5 % (80 N).
+        let row = md.lines().find(|l| l.starts_with("| 3 | 100 |")).unwrap();
+        assert!(row.ends_with("| 1 |"), "{row}");
+        // Replicate passes: the sd between them is the scatter (here 2 passes, sd 40 N).
+        let mut cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
+        cases.extend(nine([[1680.0, 1780.0, 1880.0]; 3], 100.0));
+        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+        // Within-cell sd: |1600 − 1680| / √2 = 56.6 N; δ = 5 % of 1640 = 82 N → 2 (2.8016 · 0.690)² = 7.5 → 8.
+        let row = md
+            .lines()
+            .find(|l| l.starts_with("| 3 | 57 | sd between passes |"))
+            .unwrap_or_else(|| panic!("{md}"));
+        assert!(row.contains("| 82 | 8 |"), "{row}");
+    }
+
+    #[test]
     fn a_lower_draft_reads_as_a_negative_change_with_its_letters() {
         let dir = temp_dir("nine");
         // CBSH 11.2 % below CSS at 3 km/h, SE 20 N each: clearly apart. At 5 km/h all within
@@ -617,7 +880,7 @@ mod tests {
             ],
             20.0,
         );
-        write_comparison(&dir, "quick", &cases).unwrap();
+        write_comparison(&dir, "quick", &cases, &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         let css3 = md_row(&md, "CSS", "3");
         let cbsh3 = md_row(&md, "CBSH", "3");
@@ -692,7 +955,7 @@ mod tests {
                 }
             }
         }
-        write_comparison(&dir, "quick", &cases).unwrap();
+        write_comparison(&dir, "quick", &cases, &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         assert!(!md.contains("need replicate beds"), "{md}");
         assert!(md.contains("Tukey's HSD on the passes"));
@@ -715,7 +978,7 @@ mod tests {
         let mut cases = nine([[1000.0; 3], [900.0; 3], [950.0; 3]], 10.0);
         cases[4].draft_se_n = None; // CBSH at 5 km/h
         cases.retain(|c| !(c.design == "CBSA" && c.speed_kmh == 7.0));
-        write_comparison(&dir, "quick", &cases).unwrap();
+        write_comparison(&dir, "quick", &cases, &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         assert!(md_row(&md, "CBSH", "5").contains("900.0 ± —"));
         assert!(md.contains("No draft letters at 5 km/h: a pass has no draft standard error."));

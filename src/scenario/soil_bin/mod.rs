@@ -7,6 +7,7 @@ pub mod cross_section;
 pub mod disturbance;
 pub mod motion;
 pub mod outputs;
+pub mod paired;
 pub mod spec;
 pub mod steady_window;
 pub mod tool_pass;

@@ -1,0 +1,220 @@
+//! Paired draft differences on a shared bed (`docs/statistics.md#paired-differences`).
+//!
+//! Every design of a comparison is pulled through the same bed at the same speed, so their
+//! force records are taken at the same times and tool positions. What a pass's draft does
+//! because of the bed — a denser patch, a slow rise as the soil ahead is pushed towards the
+//! far wall — every design meets at the same place. The record-by-record difference from the
+//! reference design cancels it, and the mean of that difference over the two passes' common
+//! steady window has a standard error (batch means of the difference series) several times
+//! smaller than the two passes' own. The inference is conditional on the bed: whether the
+//! difference holds on other beds needs replicate beds (the bed × design interaction).
+
+use super::tool_pass::{ForceSample, TillResult};
+use crate::stats::batch_means;
+use statrs::distribution::{ContinuousCDF, StudentsT};
+
+/// Fewest common records a paired difference is formed from.
+pub const MIN_PAIRED_SAMPLES: usize = 6;
+/// Two records are the same instant when their times differ by less than this, s.
+const SAME_TIME_S: f64 = 1e-9;
+
+/// One design's draft against the reference's on the same bed, record by record.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PairedDifference {
+    /// The design.
+    pub design: String,
+    /// Speed, km/h.
+    pub speed_kmh: f64,
+    /// Bed seed both passes share.
+    pub seed: u64,
+    /// Common records.
+    pub samples: usize,
+    /// The common window, s (the intersection of the two steady windows).
+    pub window_s: [f64; 2],
+    /// The reference's mean draft over the common records, N.
+    pub reference_n: f64,
+    /// Mean of design − reference over the common records, N (negative: lower draft).
+    pub mean_n: f64,
+    /// Its batch-means standard error, N.
+    pub se_n: f64,
+    /// Degrees of freedom of `se_n`.
+    pub df: f64,
+    /// The batch rule's conservative fallback gave `se_n` (a short window).
+    pub conservative: bool,
+    /// Comparisons at this speed the interval and p are adjusted for (Bonferroni).
+    pub comparisons: usize,
+    /// Simultaneous interval of `mean_n`, N.
+    pub interval_n: [f64; 2],
+    /// Two-sided p, Bonferroni-adjusted.
+    pub p: f64,
+}
+
+fn draft(s: &ForceSample) -> f64 {
+    -s.force_n[0]
+}
+
+/// The paired differences of every design against `reference` at each speed where both ran
+/// on the same bed seed, at simultaneous confidence `confidence` over the designs at a speed.
+/// `series[i]` are the records of `cases[i]`; a pair whose records do not line up (another
+/// time step or save interval) or share fewer than [`MIN_PAIRED_SAMPLES`] in their common
+/// window is left out.
+pub fn paired_differences(
+    cases: &[TillResult],
+    series: &[Vec<ForceSample>],
+    reference: &str,
+    confidence: f64,
+) -> Vec<PairedDifference> {
+    let mut out: Vec<PairedDifference> = Vec::new();
+    for (i, c) in cases.iter().enumerate() {
+        if c.design == reference {
+            continue;
+        }
+        let Some(r) = cases
+            .iter()
+            .position(|r| r.design == reference && r.speed_kmh == c.speed_kmh && r.seed == c.seed)
+        else {
+            continue;
+        };
+        let (Some(own), Some(base)) = (series.get(i), series.get(r)) else {
+            continue;
+        };
+        let lo = c.window_s[0].max(cases[r].window_s[0]);
+        let hi = c.window_s[1].min(cases[r].window_s[1]);
+        let pairs: Vec<(f64, f64)> = own
+            .iter()
+            .zip(base)
+            .take_while(|(a, b)| (a.t_s - b.t_s).abs() < SAME_TIME_S)
+            .filter(|(a, _)| a.t_s >= lo - SAME_TIME_S && a.t_s <= hi + SAME_TIME_S)
+            .map(|(a, b)| (draft(a), draft(b)))
+            .collect();
+        if pairs.len() < MIN_PAIRED_SAMPLES {
+            continue;
+        }
+        let diff: Vec<f64> = pairs.iter().map(|(a, b)| a - b).collect();
+        let Ok(m) = batch_means(&diff) else {
+            continue;
+        };
+        out.push(PairedDifference {
+            design: c.design.clone(),
+            speed_kmh: c.speed_kmh,
+            seed: c.seed,
+            samples: pairs.len(),
+            window_s: [lo, hi],
+            reference_n: pairs.iter().map(|(_, b)| b).sum::<f64>() / pairs.len() as f64,
+            mean_n: m.mean,
+            se_n: m.se,
+            df: m.df,
+            conservative: m.conservative,
+            comparisons: 0,
+            interval_n: [f64::NAN; 2],
+            p: f64::NAN,
+        });
+    }
+    // Bonferroni over the designs compared at a speed.
+    let alpha = 1.0 - confidence;
+    for k in 0..out.len() {
+        let m = out
+            .iter()
+            .filter(|d| d.speed_kmh == out[k].speed_kmh)
+            .count();
+        let d = &mut out[k];
+        d.comparisons = m;
+        let (q, p) = match StudentsT::new(0.0, 1.0, d.df.max(1.0)) {
+            Ok(t) => {
+                let q = t.inverse_cdf(1.0 - alpha / (2.0 * m as f64));
+                let p = if d.se_n > 0.0 {
+                    2.0 * (1.0 - t.cdf((d.mean_n / d.se_n).abs()))
+                } else if d.mean_n == 0.0 {
+                    1.0
+                } else {
+                    0.0
+                };
+                (q, (p * m as f64).min(1.0))
+            }
+            Err(_) => (f64::NAN, f64::NAN),
+        };
+        d.interval_n = [d.mean_n - q * d.se_n, d.mean_n + q * d.se_n];
+        d.p = p;
+    }
+    out
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::scenario::soil_bin::tool_pass::tests::{example, records};
+
+    /// Records of a pass on the bed of `records(seed)` with the draft moved by `offset` and a
+    /// design's own small noise.
+    pub(crate) fn shifted(seed: u64, offset: f64, own: u64) -> Vec<ForceSample> {
+        let noise = records(own);
+        records(seed)
+            .into_iter()
+            .zip(noise)
+            .map(|(mut s, n)| {
+                // `records` noise is about 1000 ± 56 N; a tenth of it is the design's own.
+                s.force_n[0] -= offset + 0.1 * (-n.force_n[0] - 1000.0);
+                s
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_small_difference_the_passes_noise_hides_is_resolved_when_paired() {
+        let css = records(7);
+        let lower = shifted(7, -30.0, 8);
+        let same = shifted(7, 0.0, 9);
+        let cases = vec![
+            example("CSS", 5.0, 1000.0, 40.0),
+            example("CBSH", 5.0, 970.0, 40.0),
+            example("CBSA", 5.0, 1000.0, 40.0),
+        ];
+        let series = vec![css.clone(), lower, same];
+        let d = paired_differences(&cases, &series, "CSS", 0.95);
+        assert_eq!(d.len(), 2);
+        let (h, a) = (&d[0], &d[1]);
+        // Window 0.3–0.9 s: 61 common records; two comparisons at 5 km/h.
+        assert_eq!(
+            (h.design.as_str(), h.samples, h.comparisons),
+            ("CBSH", 61, 2)
+        );
+        // −30 N with an SE of a tenth of the pass noise (a few N): far from 0; the unpaired
+        // SEs of 40 N each could not tell.
+        assert!((h.mean_n + 30.0).abs() < 4.0, "{h:?}");
+        assert!(
+            h.se_n < 4.0 && h.interval_n[1] < 0.0 && h.p < 0.001,
+            "{h:?}"
+        );
+        assert!(
+            a.interval_n[0] < 0.0 && a.interval_n[1] > 0.0 && a.p > 0.05,
+            "{a:?}"
+        );
+        let base: f64 = css
+            .iter()
+            .filter(|s| s.t_s > 0.3 - 1e-9 && s.t_s < 0.9 + 1e-9)
+            .map(draft)
+            .sum::<f64>()
+            / 61.0;
+        assert!((h.reference_n - base).abs() < 1e-9);
+    }
+
+    #[test]
+    fn passes_on_other_beds_or_records_are_not_paired() {
+        let mut other_bed = example("CBSH", 5.0, 970.0, 40.0);
+        other_bed.seed = 2;
+        let other_speed = example("CBSA", 7.0, 970.0, 40.0);
+        let cases = vec![example("CSS", 5.0, 1000.0, 40.0), other_bed, other_speed];
+        let series = vec![records(1), records(1), records(1)];
+        assert!(paired_differences(&cases, &series, "CSS", 0.95).is_empty());
+        // Records at other times (another save interval) do not line up.
+        let cases = vec![
+            example("CSS", 5.0, 1000.0, 40.0),
+            example("CBSH", 5.0, 970.0, 40.0),
+        ];
+        let mut late = records(1);
+        for s in &mut late {
+            s.t_s += 0.005;
+        }
+        assert!(paired_differences(&cases, &[records(1), late], "CSS", 0.95).is_empty());
+    }
+}
