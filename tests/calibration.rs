@@ -337,12 +337,16 @@ fn a_failed_run_is_left_out_with_a_warning() {
     assert_eq!(failed[0].seed, 14);
     assert_eq!(r.fit.y.len(), 33);
     assert!(r.warnings.iter().any(|w| w.contains("clogged")));
-    // A run's own warning reaches the report, with its seed, and the run still counts.
+    // A run's own warning reaches the report, with its seed and design point, and the run
+    // still counts.
+    let setup = bb_setup(false);
+    let o15 = r.observations.iter().find(|o| o.seed == 15).unwrap();
+    let point = format!("{} = {:.4}", setup.spec.factors[0].name, o15.real[0]);
     assert!(
         r.warnings
             .iter()
-            .any(|w| w.contains("seed 15") && w.contains("fell off")),
-        "{:?}",
+            .any(|w| w.starts_with("seed 15 at ") && w.contains(&point) && w.contains("fell off")),
+        "{point}: {:?}",
         r.warnings
     );
 }

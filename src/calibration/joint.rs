@@ -419,11 +419,12 @@ pub fn calibrate_layer(
     let run_one = |t: usize, real: &[f64], seed: u64| -> Result<f64> {
         let m = model_at(real)?;
         let key = RunKey::new(&m, layer, scenarios[t].key(), seed)?;
+        let at = super::pipeline::point_label(names.iter().map(String::as_str), real);
         let warn = |w: String| {
             warnings
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())
-                .push(format!("seed {seed}: {w}"))
+                .push(format!("seed {seed} at {at}: {w}"))
         };
         let (v, hit) = cache.get_or_run(
             &key,

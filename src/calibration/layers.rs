@@ -119,6 +119,7 @@ impl MeasuredProfile {
                 seeds_per_level: self.seeds_per_level,
                 verification_seeds: self.verification_seeds,
                 seed,
+                common_random_numbers: true,
             },
             MeasuredAngle {
                 angle_deg: None,
@@ -153,10 +154,13 @@ pub struct OneFactor<'a> {
     pub verification_seeds: usize,
     /// First design seed.
     pub seed: u64,
+    /// The same seeds at every level (common random numbers: differences between levels carry
+    /// less noise, but one draw of those seeds shifts the whole fitted curve); false: fresh
+    /// seeds per level, as the fit's interval assumes.
+    pub common_random_numbers: bool,
 }
 
-/// The [`CalibrationSpec`] of a one-factor calibration (levels design, common random numbers
-/// between levels, runs in standard order).
+/// The [`CalibrationSpec`] of a one-factor calibration (levels design, runs in standard order).
 pub fn one_factor_spec(f: OneFactor, measured: MeasuredAngle) -> CalibrationSpec {
     CalibrationSpec {
         description: format!("{} of {} from {}", f.factor, f.layer, f.response.as_str()),
@@ -176,8 +180,7 @@ pub fn one_factor_spec(f: OneFactor, measured: MeasuredAngle) -> CalibrationSpec
         seeds_per_run: f.seeds_per_level,
         verification_seeds: f.verification_seeds,
         seed: f.seed,
-        // The same seeds at every level: differences between levels carry less noise.
-        common_random_numbers: true,
+        common_random_numbers: f.common_random_numbers,
         prior: None,
         particle_radius_mm: None,
         randomise_order: false,

@@ -641,6 +641,16 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
+/// `name = value, …` of a design point, for warnings: seeds alone do not say which point a
+/// warning belongs to (under common random numbers every level runs the same seeds).
+pub(crate) fn point_label<'a>(names: impl Iterator<Item = &'a str>, real: &[f64]) -> String {
+    names
+        .zip(real)
+        .map(|(n, v)| format!("{n} = {v:.4}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Runs funnel tests through the cache and keeps the counts and warnings.
 struct Runner<'a, S, P> {
     setup: &'a CalibrationSetup,
@@ -677,7 +687,11 @@ impl<S: AngleOfRepose + Sync, P: Observer<Progress> + Send> Runner<'_, S, P> {
         let model = self.model_at(real)?;
         let key = RunKey::new(&model, self.setup.layer, self.scenario_key.clone(), seed)?;
         let evaluated = &self.evaluated;
-        let warn = |w: String| self.warn(format!("seed {seed}: {w}"));
+        let at = point_label(
+            self.setup.spec.factors.iter().map(|f| f.name.as_str()),
+            real,
+        );
+        let warn = |w: String| self.warn(format!("seed {seed} at {at}: {w}"));
         let r = self.cache.get_or_run(
             &key,
             || {

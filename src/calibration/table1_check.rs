@@ -35,6 +35,9 @@ pub struct RoundTrip {
     pub seeds: usize,
     /// Runs per design level.
     pub design_seeds: usize,
+    /// Fresh seeds at each design level (`1 + level·design_seeds …`) instead of the same seeds
+    /// `1 … design_seeds` at every level.
+    pub independent_seeds: bool,
     /// Particle radius of every run, mm (`None`: the layers').
     pub radius_mm: Option<f64>,
     /// The soil model file (named in the reports).
@@ -137,6 +140,7 @@ impl RoundTrip {
                 seeds_per_level: self.design_seeds,
                 verification_seeds: VERIFICATION_SEEDS,
                 seed: 1,
+                common_random_numbers: !self.independent_seeds,
             },
             MeasuredAngle {
                 angle_deg: Some(simulated),
@@ -242,6 +246,7 @@ mod tests {
         let ok = RoundTrip {
             seeds: 5,
             design_seeds: 3,
+            independent_seeds: false,
             radius_mm: None,
             soil_model: "table1.json".into(),
         };

@@ -31,6 +31,10 @@ pub struct Table1Args {
     /// Funnel tests per design level.
     #[arg(long, default_value_t = 3)]
     design_seeds: usize,
+    /// Fresh seeds at every design level (default: the same seeds at each level, common random
+    /// numbers; the fit's interval assumes independent levels).
+    #[arg(long)]
+    independent_seeds: bool,
     /// Output folder of the check's calibration reports.
     #[arg(long, default_value = "results/calibration/table1_check")]
     out: PathBuf,
@@ -173,6 +177,7 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
     let trip = RoundTrip {
         seeds: a.seeds,
         design_seeds: a.design_seeds,
+        independent_seeds: a.independent_seeds,
         radius_mm: a.radius_mm,
         soil_model: a.material.clone(),
     };
@@ -212,8 +217,17 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
     } else {
         print_table(&model);
         println!(
-            "\nround trip: {PARAMETER} from the simulated angles ({} seeds; {} levels over [{}, {}] × Table 1, {} seeds each)",
-            a.seeds, LEVELS, RANGE.0, RANGE.1, a.design_seeds
+            "\nround trip: {PARAMETER} from the simulated angles ({} seeds; {} levels over [{}, {}] × Table 1, {} {} seeds each)",
+            a.seeds,
+            LEVELS,
+            RANGE.0,
+            RANGE.1,
+            a.design_seeds,
+            if a.independent_seeds {
+                "fresh"
+            } else {
+                "shared"
+            }
         );
         println!(
             "{:<14} {:>10} {:>10} {:>10} {:>18} {:>9} {:>22}  result",
