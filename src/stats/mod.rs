@@ -1,6 +1,6 @@
 //! Statistics: mean and sample sd (`describe`, for every caller), and for ranking designs the
 //! standard error of an autocorrelated series' mean, the studentized range distribution, Tukey-type multiple comparisons with a
-//! compact letter display, the two-way analysis of variance, and replication planning.
+//! compact letter display, the two-way analysis of variance, a trend test and replication planning.
 //!
 //! A leaf: it depends on nothing of ours but [`crate::error`]; statrs supplies the normal,
 //! gamma and F functions. What the numbers mean for the soil-bin comparison: `docs/statistics.md`.
@@ -11,6 +11,7 @@ pub mod describe;
 pub mod letters;
 pub mod power;
 pub mod studentized_range;
+pub mod trend;
 pub mod tukey;
 
 pub use anova::{AnovaRow, TwoWayAnova, two_way_anova};
@@ -19,6 +20,7 @@ pub use describe::{mean, mean_sd, sample_variance};
 pub use letters::compact_letters;
 pub use power::{beds_for_paired_difference, detectable_difference, passes_for_difference};
 pub use studentized_range::{ptukey, qtukey};
+pub use trend::{Trend, linear_trend};
 pub use tukey::{PairDifference, Pairwise, games_howell, tukey_hsd};
 
 use crate::error::Error;

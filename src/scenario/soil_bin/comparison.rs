@@ -16,7 +16,7 @@ use crate::error::{Error, Result};
 use crate::io::plot::{Series, grouped_bars_with_errors, line_chart};
 use crate::stats::{
     Pairwise, TwoWayAnova, beds_for_paired_difference, detectable_difference, games_howell,
-    passes_for_difference, tukey_hsd, two_way_anova,
+    linear_trend, passes_for_difference, tukey_hsd, two_way_anova,
 };
 use std::fmt::Write as _;
 use std::path::Path;
@@ -466,6 +466,7 @@ pub fn write_comparison(
     md.push_str(&anova_section(&designs, &cells));
     let paired = paired_differences(cases, series, REFERENCE_DESIGN, CONFIDENCE);
     write_paired_csv(&dir.join("paired.csv"), &paired)?;
+    md.push_str(&trend_section(cases, series));
     md.push_str(&paired_section(&paired));
     md.push_str(&replication_section(&speeds, &cells, reference, &paired));
     std::fs::write(dir.join("comparison.md"), md).map_err(|e| Error::io(dir, e))?;
@@ -612,6 +613,47 @@ fn replication_section(
         );
     }
     md
+}
+
+/// Whether each pass's draft is still rising through its steady window: the least-squares
+/// slope against the tool's travel ([`crate::stats::trend`]).
+fn trend_section(cases: &[TillResult], series: &[Vec<ForceSample>]) -> String {
+    let mut rows = String::new();
+    for (c, s) in cases.iter().zip(series) {
+        let (x, y): (Vec<f64>, Vec<f64>) = s
+            .iter()
+            .filter(|r| r.t_s >= c.window_s[0] - 1e-9 && r.t_s <= c.window_s[1] + 1e-9)
+            .map(|r| (1e3 * r.tool_x_m, -r.force_n[0]))
+            .unzip();
+        let Ok(t) = linear_trend(&x, &y) else {
+            continue;
+        };
+        let _ = writeln!(
+            rows,
+            "| {} | {} | {} | {:.0}–{:.0} | {} ± {:.0} | {} | {:.0} → {:.0} |",
+            c.design,
+            c.speed_kmh,
+            x.len(),
+            x[0],
+            x[x.len() - 1],
+            signed(100.0 * t.slope, 0),
+            100.0 * t.se,
+            p_value(t.p()).trim_start_matches("= "),
+            t.start,
+            t.end,
+        );
+    }
+    if rows.is_empty() {
+        return rows;
+    }
+    format!(
+        "\n## Draft along the steady window\n\nLeast-squares slope of the draft against the \
+         tool's travel over each pass's steady window (its SE allows for correlated residuals, \
+         `docs/statistics.md#trend`). A slope well away from zero says the draft was still \
+         changing: the window mean then depends on where the window lies.\n\n\
+         | design | speed (km/h) | records | travel (mm) | slope (N per 100 mm) | p | line, start → end (N) |\n\
+         |---|---|---|---|---|---|---|\n{rows}"
+    )
 }
 
 /// `paired.csv`: one row per paired difference (none: the file is not written).
@@ -822,6 +864,7 @@ mod tests {
             "{row}"
         );
         assert!(!md.contains("Paired on the shared bed") && !dir.join("paired.csv").exists());
+        assert!(!md.contains("Draft along the steady window"));
         // With the records: CBSH 30 N below CSS on the same bed, CBSA level with it.
         use crate::scenario::soil_bin::paired::tests::shifted;
         use crate::scenario::soil_bin::tool_pass::tests::records;
