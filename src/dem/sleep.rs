@@ -23,6 +23,7 @@ use crate::error::{Error, Result};
 
 /// Thresholds of sleeping particles (all relative to the particle).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SleepSettings {
     /// A particle may sleep when its mean velocity and mean spin × radius over a window stay
     /// below this fraction of √(g r) (0.01 of a 4 mm grain: 2 mm/s).

@@ -249,3 +249,36 @@ fn bad_input_gives_clear_errors() {
         .to_string();
     assert!(e.contains("quick"), "{e}");
 }
+
+#[test]
+fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
+    let mesh = plate(0.1, 0.06);
+    let awake = pass(&mesh, 0.06, 5.0);
+    assert!(awake.samples.iter().all(|s| s.awake_fraction == 1.0));
+    let mut sleepy = bed().clone();
+    sleepy.spec.sleep = Some(subsoil::dem::SleepSettings::default());
+    assert_ne!(
+        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(&sleepy, "plate", &mesh, 0.06, 5.0),
+        "a pass with sleeping particles must not reuse one without"
+    );
+    let mut quiet = |_: PassEvent<'_>| {};
+    let on = run_tool_pass(&sleepy, "plate", &mesh, 0.06, 5.0, None, &mut quiet).unwrap();
+    let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
+    assert!(f.iter().all(|a| (0.0..=1.0).contains(a)), "{f:?}");
+    // The settled bed falls asleep before the plate reaches most of it (here ≈ 40 % early
+    // on), and the plate wakes what it pushes: the draft stays that of the awake pass within
+    // this small bed's run-to-run scatter (±25 % between awake runs started apart).
+    assert!(f.iter().cloned().fold(1.0, f64::min) < 0.9, "{f:?}");
+    let ratio = on.result.draft_n / awake.result.draft_n;
+    assert!((ratio - 1.0).abs() < 0.25, "draft on/off {ratio}");
+    // The records say how many were awake, in the CSV too.
+    let dir = bed_dir().join("sleep-pass");
+    std::fs::create_dir_all(&dir).unwrap();
+    write_forces_csv(&dir.join("forces.csv"), &on.samples).unwrap();
+    let back =
+        subsoil::scenario::soil_bin::outputs::read_forces_csv(&dir.join("forces.csv")).unwrap();
+    for (a, b) in back.iter().zip(&on.samples) {
+        assert!((a.awake_fraction - b.awake_fraction).abs() < 1e-6);
+    }
+}

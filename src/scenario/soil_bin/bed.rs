@@ -105,7 +105,9 @@ pub fn prepared_bed(
     if path.exists() {
         match Bed::load(&path) {
             // The soil file's contents count too: an edited material makes another bed.
-            Ok(bed) if bed.spec.preset == spec.preset && bed.model == bed_model(spec)? => {
+            Ok(mut bed) if bed.spec.preset == spec.preset && bed.model == bed_model(spec)? => {
+                // The pass settings are not stored with a bed: the bin file's hold.
+                bed.spec.sleep = spec.sleep;
                 return Ok(bed);
             }
             Ok(_) => observer.observe(Event::Note(format!(

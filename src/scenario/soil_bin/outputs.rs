@@ -63,7 +63,7 @@ pub fn write_particles(path: &Path, sim: &Simulation) -> Result<()> {
 }
 
 /// Columns of `forces.csv`, one row per force record.
-const FORCE_COLUMNS: [&str; 9] = [
+const FORCE_COLUMNS: [&str; 10] = [
     "t_s",
     "fx_n",
     "fy_n",
@@ -73,7 +73,10 @@ const FORCE_COLUMNS: [&str; 9] = [
     "torque_y_nm",
     "torque_z_nm",
     "tool_x_m",
+    "awake_fraction",
 ];
+/// A column older files lack (read as 1: every particle awake).
+const OPTIONAL_COLUMN: &str = "awake_fraction";
 
 /// Writes the force records as `forces.csv` ([`FORCE_COLUMNS`], 7 significant digits).
 pub fn write_forces_csv(path: &Path, samples: &[ForceSample]) -> Result<()> {
@@ -94,6 +97,7 @@ pub fn write_forces_csv(path: &Path, samples: &[ForceSample]) -> Result<()> {
             s.torque_nm[1],
             s.torque_nm[2],
             s.tool_x_m,
+            s.awake_fraction,
         ];
         w.write_record(row.iter().map(|v| format!("{v:.6e}")))
             .map_err(csv_err)?;
@@ -120,9 +124,10 @@ pub fn read_forces_csv(path: &Path) -> Result<Vec<ForceSample>> {
     };
     let index: Vec<usize> = FORCE_COLUMNS
         .iter()
-        .filter(|&&c| c != "draft_n")
+        .filter(|&&c| c != "draft_n" && c != OPTIONAL_COLUMN)
         .map(|c| column(c))
         .collect::<Result<_>>()?;
+    let awake_column = header.iter().position(|h| h == OPTIONAL_COLUMN);
     let mut samples = Vec::new();
     for (line, record) in r.records().enumerate() {
         let record = record.map_err(|e| parse(e.to_string()))?;
@@ -138,6 +143,12 @@ pub fn read_forces_csv(path: &Path) -> Result<Vec<ForceSample>> {
             force_n: [value(1)?, value(2)?, value(3)?],
             torque_nm: [value(4)?, value(5)?, value(6)?],
             tool_x_m: value(7)?,
+            awake_fraction: match awake_column {
+                Some(k) => record.get(k).unwrap_or("").trim().parse().map_err(|_| {
+                    parse(format!("row {}: awake_fraction is not a number", line + 1))
+                })?,
+                None => 1.0,
+            },
         });
     }
     Ok(samples)
@@ -205,6 +216,29 @@ pub fn write_till_outputs(dir: &Path, o: &TillOutcome) -> Result<()> {
     std::fs::write(dir.join("summary.json"), json + "\n").map_err(|e| Error::io(dir, e))?;
 
     let r = &o.result;
+    let mut series = vec![
+        Series::new(
+            "draft (−Fx)",
+            o.samples.iter().map(|s| (s.t_s, -s.force_n[0])).collect(),
+        ),
+        Series::new(
+            "vertical (Fz)",
+            o.samples.iter().map(|s| (s.t_s, s.force_n[2])).collect(),
+        ),
+    ];
+    if o.samples.iter().any(|s| s.awake_fraction < 1.0) {
+        // On the force axis, scaled so that all awake reaches the largest draft.
+        let top = o.samples.iter().map(|s| -s.force_n[0]).fold(1.0, f64::max);
+        let magnitude = 10f64.powf(top.log10().floor());
+        let scale = magnitude * (top / magnitude).ceil();
+        series.push(Series::new(
+            format!("awake fraction × {scale:.0} N"),
+            o.samples
+                .iter()
+                .map(|s| (s.t_s, s.awake_fraction * scale))
+                .collect(),
+        ));
+    }
     line_chart(
         &dir.join("force.png"),
         &format!(
@@ -217,16 +251,7 @@ pub fn write_till_outputs(dir: &Path, o: &TillOutcome) -> Result<()> {
         ),
         "time (s)",
         "force on the tool (N)",
-        &[
-            Series::new(
-                "draft (−Fx)",
-                o.samples.iter().map(|s| (s.t_s, -s.force_n[0])).collect(),
-            ),
-            Series::new(
-                "vertical (Fz)",
-                o.samples.iter().map(|s| (s.t_s, s.force_n[2])).collect(),
-            ),
-        ],
+        &series,
         Some((o.window.t0_s, o.window.t1_s)),
     )?;
     let p = &o.sim.particles();
@@ -353,6 +378,15 @@ mod tests {
                 assert!((a.force_n[k] - b.force_n[k]).abs() <= 1e-6 * a.force_n[k].abs());
             }
         }
+        // A file written before the awake fraction existed: every particle was awake.
+        std::fs::write(
+            dir.join("old.csv"),
+            "t_s,fx_n,fy_n,fz_n,draft_n,torque_x_nm,torque_y_nm,torque_z_nm,tool_x_m\n\
+             0.01,-5,0,1,5,0,0,0,0.02\n",
+        )
+        .unwrap();
+        let old = read_forces_csv(&dir.join("old.csv")).unwrap();
+        assert_eq!((old[0].force_n[0], old[0].awake_fraction), (-5.0, 1.0));
         std::fs::write(dir.join("bad.csv"), "t_s,fx_n\n0.1,2\n").unwrap();
         let err = read_forces_csv(&dir.join("bad.csv")).unwrap_err();
         assert!(err.to_string().contains("no column `fy_n`"), "{err}");

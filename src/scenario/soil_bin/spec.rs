@@ -1,6 +1,7 @@
 //! The soil-bin definition (`calibration/soil_bin.json`): bin size, layers, particle size,
 //! time step and output intervals per preset. Millimetres in the file, metres in code.
 
+use crate::dem::SleepSettings;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -56,7 +57,37 @@ pub struct BinFile {
     /// What the file is.
     pub description: String,
     /// Presets by name.
-    pub presets: BTreeMap<String, BinPreset>,
+    pub presets: BTreeMap<String, PresetEntry>,
+}
+
+/// A preset as the file writes it: the bed's values and, apart from them, how a tool pass
+/// runs on the bed (kept out of [`BinPreset`], which every saved bed carries: a pass setting
+/// must neither invalidate a bed nor change its file format).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PresetEntry {
+    /// The bed's values (unknown fields refused there).
+    #[serde(flatten)]
+    pub preset: BinPreset,
+    /// Sleeping particles during a tool pass (`docs/physics.md#sleeping-particles`); absent:
+    /// every particle is integrated every step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sleep: Option<SleepSettings>,
+}
+
+// By hand: serde's `flatten` would switch off `BinPreset`'s refusal of unknown fields.
+impl<'de> Deserialize<'de> for PresetEntry {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        use serde::de::Error as _;
+        let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
+        let sleep = map
+            .remove("sleep")
+            .map(serde_json::from_value)
+            .transpose()
+            .map_err(|e| D::Error::custom(format!("sleep: {e}")))?;
+        let preset =
+            serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
+        Ok(Self { preset, sleep })
+    }
 }
 
 /// A preset resolved to SI units, with the soil model path made absolute.
@@ -68,6 +99,9 @@ pub struct BinSpec {
     pub preset: BinPreset,
     /// Soil model path.
     pub soil_model_path: PathBuf,
+    /// Sleeping particles during a tool pass (not stored with a bed; see [`PresetEntry`]).
+    #[serde(skip)]
+    pub sleep: Option<SleepSettings>,
 }
 
 impl BinSpec {
@@ -78,7 +112,7 @@ impl BinSpec {
             file: path.display().to_string(),
             message: e.to_string(),
         })?;
-        let preset = file
+        let entry = file
             .presets
             .get(name)
             .cloned()
@@ -93,10 +127,15 @@ impl BinSpec {
             .parent()
             .and_then(|p| p.parent())
             .unwrap_or(Path::new("."));
+        let PresetEntry { preset, sleep } = entry;
+        if let Some(s) = &sleep {
+            s.validate()?;
+        }
         let spec = BinSpec {
             name: name.into(),
             soil_model_path: root.join(&preset.soil_model),
             preset,
+            sleep,
         };
         spec.validate(&path.display().to_string())?;
         Ok(spec)
@@ -206,5 +245,47 @@ impl BinSpec {
                 band
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file_with(extra: &str) -> String {
+        let text = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/soil_bin.json"),
+        )
+        .unwrap();
+        text.replacen("\"tiny\": {", &format!("\"tiny\": {{ {extra}"), 1)
+    }
+
+    fn load(text: &str) -> Result<BinSpec> {
+        let dir = std::env::temp_dir().join(format!("subsoil-spec-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("calibration")).unwrap();
+        let path = dir.join("calibration/soil_bin.json");
+        std::fs::write(&path, text).unwrap();
+        BinSpec::load(&path, "tiny")
+    }
+
+    #[test]
+    fn sleep_is_a_pass_setting_beside_the_bed_values() {
+        let plain = load(&file_with("")).unwrap();
+        assert_eq!(plain.sleep, None);
+        let sleepy = load(&file_with(
+            r#""sleep": { "speed_fraction": 0.02, "force_fraction": 0.1, "wake_force_fraction": 0.3, "calm_steps": 100 },"#,
+        ))
+        .unwrap();
+        assert_eq!(sleepy.sleep.map(|s| s.calm_steps), Some(100));
+        // The bed's values are the same: a bed made without sleep serves a pass with it.
+        assert_eq!(sleepy.preset, plain.preset);
+        // A misspelt field is still refused, and so are thresholds that could never wake.
+        let typo = load(&file_with(r#""lenght_mm": 5.0,"#)).unwrap_err();
+        assert!(typo.to_string().contains("lenght_mm"), "{typo}");
+        let bad = load(&file_with(
+            r#""sleep": { "speed_fraction": 0.5, "force_fraction": 0.1, "wake_force_fraction": 0.3, "calm_steps": 100 },"#,
+        ))
+        .unwrap_err();
+        assert!(bad.to_string().contains("speed_fraction"), "{bad}");
     }
 }

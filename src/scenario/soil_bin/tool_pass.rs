@@ -29,6 +29,8 @@ pub struct ForceSample {
     pub torque_nm: [f64; 3],
     /// Tool tip position along travel, m.
     pub tool_x_m: f64,
+    /// Mean fraction of the particles awake (1 without sleeping particles).
+    pub awake_fraction: f64,
 }
 
 /// What a tool pass measured.
@@ -181,6 +183,14 @@ pub fn pass_inputs(
     }
     h.f64(working_depth_m);
     h.f64(speed_kmh);
+    // Sleeping particles change the result beyond round-off; without them the key is as before.
+    if let Some(s) = &bed.spec.sleep {
+        h.bytes(b"sleep");
+        for v in [s.speed_fraction, s.force_fraction, s.wake_force_fraction] {
+            h.f64(v);
+        }
+        h.bytes(&s.calm_steps.to_le_bytes());
+    }
     PassKey(format!("{:016x}", h.value()))
 }
 
@@ -358,6 +368,7 @@ pub fn run_tool_pass(
                 Motion::ConstantVelocity(Vec3::new(k.speed, 0.0, 0.0)),
                 tip,
             ));
+            sim.set_sleep(bed.spec.sleep)?;
             let n_tri = mesh.len();
             PassState {
                 case: case.clone(),
@@ -383,6 +394,7 @@ pub fn run_tool_pass(
     while state.samples.len() < total_samples {
         let mut f = Vec3::zeros();
         let mut tq = Vec3::zeros();
+        let mut awake = 0.0;
         let t0 = state.sim.time();
         let in_cloud = t0 <= mid && mid < t0 + steps_per_sample as f64 * dt;
         for _ in 0..steps_per_sample {
@@ -390,6 +402,7 @@ pub fn run_tool_pass(
             let m = &state.sim.meshes()[tool_index];
             f += m.force;
             tq += m.torque;
+            awake += 1.0 - state.sim.asleep_count() as f64 / state.sim.particles().len() as f64;
             if in_cloud {
                 for (c, t) in state.cloud.iter_mut().zip(&m.triangle_force) {
                     *c += t;
@@ -404,6 +417,7 @@ pub fn run_tool_pass(
             force_n: (f / n).into(),
             torque_nm: (tq / n).into(),
             tool_x_m: m.torque_reference.x,
+            awake_fraction: awake / n,
         };
         state.samples.push(sample);
         observer.observe(PassEvent::Sample {
@@ -611,6 +625,7 @@ pub(crate) mod tests {
                     force_n: [-(1000.0 + v), 3.0, -200.0 + 0.3 * v],
                     torque_nm: [0.0, 50.0, 0.0],
                     tool_x_m: i as f64 * 0.01,
+                    awake_fraction: 1.0,
                 }
             })
             .collect()
