@@ -836,6 +836,13 @@ mod tests {
         cases
     }
 
+    /// The first line of `md` that starts with `prefix`.
+    fn line<'a>(md: &'a str, prefix: &str) -> &'a str {
+        md.lines()
+            .find(|l| l.starts_with(prefix))
+            .unwrap_or_else(|| panic!("no line {prefix:?} in\n{md}"))
+    }
+
     fn md_row<'a>(md: &'a str, design: &str, speed: &str) -> &'a str {
         md.lines()
             .find(|l| l.starts_with(&format!("| {design} | {speed} |")))
@@ -855,10 +862,7 @@ mod tests {
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         // σ = 100 N, δ = 5 % of 1600 = 80 N: 2 (2.8016 · 100 / 80)² = 24.5 → 25 passes; one pass
         // detects 2.8016 · 100 · √2 = 396 N = 24.8 % of 1600.
-        let row = md
-            .lines()
-            .find(|l| l.starts_with("| 3 | 100 |"))
-            .unwrap_or_else(|| panic!("{md}"));
+        let row = line(&md, "| 3 | 100 |");
         assert!(
             row.contains("| 80 | 25 | 396 N (24.8 %) with 1 | — |"),
             "{row}"
@@ -877,15 +881,9 @@ mod tests {
             .collect();
         write_comparison(&dir, "quick", &cases, &series).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
-        let h3 = md
-            .lines()
-            .find(|l| l.starts_with("| 3 | CBSH | 61 |"))
-            .unwrap_or_else(|| panic!("{md}"));
+        let h3 = line(&md, "| 3 | CBSH | 61 |");
         assert!(h3.ends_with("| lower draft |"), "{h3}");
-        let a3 = md
-            .lines()
-            .find(|l| l.starts_with("| 3 | CBSA | 61 |"))
-            .unwrap();
+        let a3 = line(&md, "| 3 | CBSA | 61 |");
         assert!(a3.ends_with("| no difference resolved |"), "{a3}");
         assert_eq!(
             csv::Reader::from_path(dir.join("paired.csv"))
@@ -895,7 +893,7 @@ mod tests {
             6
         );
         // Paired SEs of a few N: one bed resolves 5 % (80 N).
-        let row = md.lines().find(|l| l.starts_with("| 3 | 100 |")).unwrap();
+        let row = line(&md, "| 3 | 100 |");
         assert!(row.ends_with("| 1 |"), "{row}");
         // Replicate passes: the sd between them is the scatter (here 2 passes, sd 40 N).
         let mut cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
@@ -903,10 +901,7 @@ mod tests {
         write_comparison(&dir, "quick", &cases, &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         // Within-cell sd: |1600 − 1680| / √2 = 56.6 N; δ = 5 % of 1640 = 82 N → 2 (2.8016 · 0.690)² = 7.5 → 8.
-        let row = md
-            .lines()
-            .find(|l| l.starts_with("| 3 | 57 | sd between passes |"))
-            .unwrap_or_else(|| panic!("{md}"));
+        let row = line(&md, "| 3 | 57 | sd between passes |");
         assert!(row.contains("| 82 | 8 |"), "{row}");
     }
 
