@@ -141,6 +141,12 @@ fn batch_se(x: &[f64], batches: usize) -> (f64, usize) {
     ((var / batches as f64).sqrt(), length)
 }
 
+/// The AR(1) coefficient of a series of `n` whose lag-1 autocorrelation is `r1`, with
+/// Kendall's bias correction `(n r₁ + 1)/(n − 3)`, in `[0, MAX_AR1]`.
+pub(crate) fn corrected_ar1(r1: f64, n: usize) -> f64 {
+    ((n as f64 * r1 + 1.0) / (n as f64 - 3.0)).clamp(0.0, MAX_AR1)
+}
+
 /// n·Var(mean)/σ² of an AR(1) series of `n` samples with coefficient `phi` ∈ [0, 1).
 fn ar1_variance_factor(phi: f64, n: usize) -> f64 {
     let mut sum = 0.0;
@@ -186,7 +192,7 @@ pub fn batch_means(x: &[f64]) -> Result<MeanSe> {
     let se_tau = sd * (tau / n as f64).sqrt();
     let se_ar1 = if n >= 8 && acov.at(0) > 0.0 {
         let r1 = acov.at(1) / acov.at(0);
-        let phi = ((n as f64 * r1 + 1.0) / (n as f64 - 3.0)).clamp(0.0, MAX_AR1);
+        let phi = corrected_ar1(r1, n);
         let f = ar1_variance_factor(phi, n);
         // E[s²] = σ² (n − f)/(n − 1) for a series with this correlation.
         let sigma2 = sd * sd * (n - 1) as f64 / (n as f64 - f).max(1.0);

@@ -7,15 +7,13 @@
 //! value `(1 + φ)/(1 − φ)` of their bias-corrected lag-1 correlation φ (a short series
 //! understates τ̂). Degrees of freedom `n/τ̂ − 2` (at least 1).
 
-use super::batch_means::integrated_autocorrelation_time;
+use super::batch_means::{corrected_ar1, integrated_autocorrelation_time};
 use super::describe::mean;
 use super::input;
 use crate::error::Result;
 use statrs::distribution::{ContinuousCDF, StudentsT};
 
 const WHAT: &str = "linear trend";
-/// Upper limit of the residuals' AR(1) coefficient.
-const MAX_AR1: f64 = 0.95;
 
 /// The fitted line and its slope's uncertainty.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -84,7 +82,7 @@ pub fn linear_trend(x: &[f64], y: &[f64]) -> Result<Trend> {
         // correlation (Kendall's bias correction, as in the batch-means fallback) guards it.
         let r1 = residuals.windows(2).map(|w| w[0] * w[1]).sum::<f64>()
             / residuals.iter().map(|r| r * r).sum::<f64>();
-        let phi = ((n as f64 * r1 + 1.0) / (n as f64 - 3.0)).clamp(0.0, MAX_AR1);
+        let phi = corrected_ar1(r1, n);
         integrated_autocorrelation_time(&residuals)?
             .max((1.0 + phi) / (1.0 - phi))
             .max(1.0)

@@ -544,10 +544,12 @@ fn pass_scatter(row: &[Option<Cell>]) -> Option<(f64, &'static str)> {
         .iter()
         .filter_map(|c| c.passes[0].draft_se_n)
         .collect();
-    (!se.is_empty()).then(|| {
-        let ms = se.iter().map(|v| v * v).sum::<f64>() / se.len() as f64;
-        (ms.sqrt(), "rms batch-means SE of one pass")
-    })
+    rms(&se).map(|v| (v, "rms batch-means SE of one pass"))
+}
+
+/// Root mean square (`None` for no values).
+fn rms(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
 }
 
 /// How many passes per case would detect a [`PLANNED_DIFFERENCE`] in draft, from the noise
@@ -598,12 +600,8 @@ fn replication_section(
             .filter(|d| d.speed_kmh == speeds[s])
             .map(|d| d.se_n)
             .collect();
-        let beds = (!se.is_empty())
-            .then(|| {
-                let rms = (se.iter().map(|v| v * v).sum::<f64>() / se.len() as f64).sqrt();
-                beds_for_paired_difference(rms, delta, alpha, PLANNED_POWER).ok()
-            })
-            .flatten()
+        let beds = rms(&se)
+            .and_then(|v| beds_for_paired_difference(v, delta, alpha, PLANNED_POWER).ok())
             .map_or("—".to_string(), |n| n.to_string());
         let _ = writeln!(
             md,
