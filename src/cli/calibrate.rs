@@ -16,12 +16,16 @@ use subsoil::scenario::repose::HeapTestSpec;
 use subsoil::scenario::shear_box::ShearBoxSpec;
 use subsoil::soil::SoilModel;
 
+/// The funnel settings of `calibrate` when `--funnel` is not given.
+pub const DEFAULT_FUNNEL: &str = "calibration/funnel.json";
+
 /// Options shared by `calibrate` and `table1 --check`: the funnel scenario and the run cache.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ScenarioArgs {
-    /// Funnel test settings (response `funnel_angle`; lengths in particle diameters).
-    #[arg(long, default_value = "calibration/funnel.json")]
-    pub funnel: PathBuf,
+    /// Funnel test settings (response `funnel_angle`; lengths in particle diameters) [default:
+    /// calibration/funnel.json; `table1 --check`: calibration/funnel_table1_check.json].
+    #[arg(long)]
+    pub funnel: Option<PathBuf>,
     /// Lifted-cylinder settings (response `cylinder_angle`).
     #[arg(long, default_value = "calibration/cylinder.json")]
     pub cylinder: PathBuf,
@@ -42,9 +46,15 @@ pub struct ScenarioArgs {
 }
 
 impl ScenarioArgs {
-    /// The funnel scenario and the cache.
-    pub fn load(&self) -> anyhow::Result<(FunnelAngle, RunCache)> {
-        Ok((self.heap_test(&self.funnel)?, self.cache()?))
+    /// The funnel scenario (`--funnel`, else `default_funnel`) and the cache.
+    pub fn load(&self, default_funnel: &str) -> anyhow::Result<(FunnelAngle, RunCache)> {
+        let funnel = self.funnel.clone().unwrap_or_else(|| default_funnel.into());
+        Ok((self.heap_test(&funnel)?, self.cache()?))
+    }
+
+    /// The funnel settings file of `calibrate`: `--funnel` or calibration/funnel.json.
+    pub fn funnel_path(&self) -> PathBuf {
+        self.funnel.clone().unwrap_or_else(|| DEFAULT_FUNNEL.into())
     }
 
     /// A heap test from a settings file.
@@ -183,7 +193,9 @@ fn run_setup(
     cache: &RunCache,
 ) -> anyhow::Result<CalibrationReport> {
     match setup.spec.response {
-        Response::FunnelAngle => run_with_progress(setup, &args.heap_test(&args.funnel)?, cache),
+        Response::FunnelAngle => {
+            run_with_progress(setup, &args.heap_test(&args.funnel_path())?, cache)
+        }
         Response::CylinderAngle => {
             run_with_progress(setup, &args.heap_test(&args.cylinder)?, cache)
         }
@@ -299,7 +311,7 @@ fn run_joint(a: &CalibrateArgs, spec: &JointSpec, model: &SoilModel) -> anyhow::
     let cache = a.scenario.cache()?;
     let out = a.out_dir("joint");
     let heap = |path: &Path| a.scenario.heap_test(path);
-    let funnel = heap(&a.scenario.funnel)?;
+    let funnel = heap(&a.scenario.funnel_path())?;
     let cylinder = heap(&a.scenario.cylinder).ok();
     let shear_box = ShearBoxSpec::load(&a.scenario.shear_box).ok();
     let scenario = |r: Response| -> subsoil::Result<Box<dyn AngleOfRepose + Sync>> {

@@ -10,6 +10,10 @@ use subsoil::calibration::report::write_report;
 use subsoil::calibration::table1_check::{LEVELS, PARAMETER, RANGE, RoundTrip, TOLERANCE};
 use subsoil::soil::SoilModel;
 
+/// The check's funnel: calibration/funnel.json with a smaller heap (9 d), which stays clear of
+/// the orifice at every design level (the file's notes say why).
+const CHECK_FUNNEL: &str = "calibration/funnel_table1_check.json";
+
 /// The round trip calibrates this parameter.
 #[derive(clap::Args, Debug)]
 pub struct Table1Args {
@@ -25,15 +29,19 @@ pub struct Table1Args {
     /// Nominal particle radius of the check's funnel tests, mm (default: the layers').
     #[arg(long)]
     radius_mm: Option<f64>,
-    /// Funnel tests of the "measured" angle (the study took 5).
-    #[arg(long, default_value_t = 5)]
+    /// Funnel tests of the "measured" angle. The study took 5; with 5 the recovered value's
+    /// noise is about the 10 % pass mark (`docs/calibration.md`), so the check takes 40.
+    #[arg(long, default_value_t = 40)]
     seeds: usize,
     /// Funnel tests per design level.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 18)]
     design_seeds: usize,
-    /// Fresh seeds at every design level (default: the same seeds at each level, common random
-    /// numbers; the fit's interval assumes independent levels).
-    #[arg(long)]
+    /// The same seeds at every design level (common random numbers) instead of fresh ones; the
+    /// fit's interval assumes independent levels, so fresh seeds are the default.
+    #[arg(long, conflicts_with = "independent_seeds")]
+    common_seeds: bool,
+    /// Fresh seeds at every design level: the default (kept so that earlier commands still run).
+    #[arg(long, hide = true)]
     independent_seeds: bool,
     /// Output folder of the check's calibration reports.
     #[arg(long, default_value = "results/calibration/table1_check")]
@@ -177,12 +185,12 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
     let trip = RoundTrip {
         seeds: a.seeds,
         design_seeds: a.design_seeds,
-        independent_seeds: a.independent_seeds,
+        independent_seeds: !a.common_seeds,
         radius_mm: a.radius_mm,
         soil_model: a.material.clone(),
     };
     trip.validate()?;
-    let (scenario, cache) = a.scenario.load()?;
+    let (scenario, cache) = a.scenario.load(CHECK_FUNNEL)?;
     let mut results = Vec::new();
     for (layer, l) in model.layers.iter().enumerate() {
         eprintln!(
@@ -223,11 +231,7 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
             RANGE.0,
             RANGE.1,
             a.design_seeds,
-            if a.independent_seeds {
-                "fresh"
-            } else {
-                "shared"
-            }
+            if !a.common_seeds { "fresh" } else { "shared" }
         );
         println!(
             "{:<14} {:>10} {:>10} {:>10} {:>18} {:>9} {:>22}  result",
