@@ -282,3 +282,33 @@ fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
         assert!((a.awake_fraction - b.awake_fraction).abs() < 1e-6);
     }
 }
+
+#[test]
+fn a_pass_may_step_finer_than_its_bed() {
+    // `pass_time_step_fraction` (issue 20's time-step row): the bed as prepared, the pass at
+    // half its step — twice the steps for the same travel, its own cache key, and a draft
+    // within this small bed's run-to-run scatter (±25 %, as the sleep test).
+    let mesh = plate(0.1, 0.06);
+    let coarse = pass(&mesh, 0.06, 5.0);
+    let mut fine = bed().clone();
+    fine.spec.pass_time_step_fraction = Some(0.5 * fine.spec.preset.time_step_fraction);
+    assert_ne!(
+        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(&fine, "plate", &mesh, 0.06, 5.0),
+        "a pass at another time step must not reuse one at the bed's"
+    );
+    let mut quiet = |_: PassEvent<'_>| {};
+    let r = run_tool_pass(&fine, "plate", &mesh, 0.06, 5.0, None, &mut quiet).unwrap();
+    let ratio = r.result.steps as f64 / coarse.result.steps as f64;
+    assert!((ratio - 2.0).abs() < 0.01, "steps fine/coarse {ratio}");
+    let draft = r.result.draft_n / coarse.result.draft_n;
+    assert!((draft - 1.0).abs() < 0.25, "draft fine/coarse {draft}");
+    // Beyond 40 % of the Rayleigh step is refused before anything runs.
+    let mut wild = bed().clone();
+    wild.spec.pass_time_step_fraction = Some(0.9);
+    let e = run_tool_pass(&wild, "plate", &mesh, 0.06, 5.0, None, &mut quiet)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("time_step"), "{e}");
+}

@@ -288,6 +288,22 @@ impl Simulation {
         &self.config
     }
 
+    /// Sets the time step, s (a pass may step finer than the bed was prepared with); checked
+    /// against the Rayleigh step like the initial one. Contact histories are displacements, so
+    /// they carry over.
+    pub fn set_time_step(&mut self, dt: f64) -> Result<()> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::field("settings", "time_step", "must be > 0 s"));
+        }
+        let before = self.config.time_step;
+        self.config.time_step = dt;
+        if let Err(e) = self.check_settings() {
+            self.config.time_step = before;
+            return Err(e);
+        }
+        Ok(())
+    }
+
     /// Sets the overlap guard (fraction of the smaller radius beyond which a step fails); a
     /// guard only stops a run, so nothing else depends on it.
     pub fn set_max_overlap_fraction(&mut self, fraction: f64) {

@@ -108,6 +108,7 @@ pub fn prepared_bed(
             Ok(mut bed) if bed.spec.preset == spec.preset && bed.model == bed_model(spec)? => {
                 // The pass settings are not stored with a bed: the bin file's hold.
                 bed.spec.sleep = spec.sleep;
+                bed.spec.pass_time_step_fraction = spec.pass_time_step_fraction;
                 return Ok(bed);
             }
             Ok(_) => observer.observe(Event::Note(format!(

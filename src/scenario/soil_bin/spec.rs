@@ -72,6 +72,10 @@ pub struct PresetEntry {
     /// every particle is integrated every step.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sleep: Option<SleepSettings>,
+    /// Time step of a tool pass as a fraction of the Rayleigh step, when it differs from the
+    /// bed's `time_step_fraction` (the bed is prepared with that); absent: the bed's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pass_time_step_fraction: Option<f64>,
 }
 
 // By hand: serde's `flatten` would switch off `BinPreset`'s refusal of unknown fields.
@@ -84,9 +88,18 @@ impl<'de> Deserialize<'de> for PresetEntry {
             .map(serde_json::from_value)
             .transpose()
             .map_err(|e| D::Error::custom(format!("sleep: {e}")))?;
+        let pass_time_step_fraction = map
+            .remove("pass_time_step_fraction")
+            .map(serde_json::from_value)
+            .transpose()
+            .map_err(|e| D::Error::custom(format!("pass_time_step_fraction: {e}")))?;
         let preset =
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
-        Ok(Self { preset, sleep })
+        Ok(Self {
+            preset,
+            sleep,
+            pass_time_step_fraction,
+        })
     }
 }
 
@@ -102,6 +115,9 @@ pub struct BinSpec {
     /// Sleeping particles during a tool pass (not stored with a bed; see [`PresetEntry`]).
     #[serde(skip)]
     pub sleep: Option<SleepSettings>,
+    /// A tool pass's own time-step fraction (not stored with a bed; see [`PresetEntry`]).
+    #[serde(skip)]
+    pub pass_time_step_fraction: Option<f64>,
 }
 
 impl BinSpec {
@@ -127,15 +143,29 @@ impl BinSpec {
             .parent()
             .and_then(|p| p.parent())
             .unwrap_or(Path::new("."));
-        let PresetEntry { preset, sleep } = entry;
+        let PresetEntry {
+            preset,
+            sleep,
+            pass_time_step_fraction,
+        } = entry;
         if let Some(s) = &sleep {
             s.validate()?;
+        }
+        if let Some(f) = pass_time_step_fraction
+            && !(f.is_finite() && f > 0.0 && f <= 0.4)
+        {
+            return Err(Error::field(
+                path.display().to_string(),
+                "pass_time_step_fraction",
+                format!("is {f}; must lie in (0, 0.4] of the Rayleigh step"),
+            ));
         }
         let spec = BinSpec {
             name: name.into(),
             soil_model_path: root.join(&preset.soil_model),
             preset,
             sleep,
+            pass_time_step_fraction,
         };
         spec.validate(&path.display().to_string())?;
         Ok(spec)

@@ -191,6 +191,11 @@ pub fn pass_inputs(
         }
         h.bytes(&s.calm_steps.to_le_bytes());
     }
+    // Likewise a pass's own time step.
+    if let Some(f) = bed.spec.pass_time_step_fraction {
+        h.bytes(b"pass_time_step_fraction");
+        h.f64(f);
+    }
     PassKey(format!("{:016x}", h.value()))
 }
 
@@ -368,6 +373,11 @@ pub fn run_tool_pass(
                 Motion::ConstantVelocity(Vec3::new(k.speed, 0.0, 0.0)),
                 tip,
             ));
+            if let Some(f) = bed.spec.pass_time_step_fraction {
+                // The bed's own step scaled: both are fractions of the same Rayleigh step.
+                let dt = bed.sim.config().time_step * f / bed.spec.preset.time_step_fraction;
+                sim.set_time_step(dt)?;
+            }
             sim.set_sleep(bed.spec.sleep)?;
             let n_tri = mesh.len();
             PassState {
