@@ -17,7 +17,7 @@
 
 use std::path::Path;
 use std::sync::OnceLock;
-use subsoil::scenario::repose::{HeapTest, HeapTestResult, HeapTestSpec, Outcome};
+use subsoil::scenario::repose::{FillMode, HeapTest, HeapTestResult, HeapTestSpec, Outcome};
 use subsoil::soil::SoilModel;
 
 const RADIUS: f64 = 0.004;
@@ -127,6 +127,36 @@ fn metered_pour_of_table1_soil_builds_a_cone_and_accounts_for_every_particle() {
 }
 
 #[test]
+fn table1_soil_filled_at_once_arches_over_the_orifice() {
+    // The funnel test before the metered pour: the same 900 particles placed in the funnel at
+    // t = 0 and released. Table 1's cohesive soil arches over the 6 d orifice after a few dozen
+    // grains (as in LAMMPS from the same start: docs/lammps.md), where the metered pour above
+    // passes all 900.
+    let mut s = small("funnel.json");
+    s.fill = FillMode::AtOnce;
+    let r = run_with(&table1(), &s, SEED);
+    assert_eq!(r.outcome, Outcome::Clogged, "{:?}", r.warnings);
+    assert!(r.settled, "{:?}", r.warnings);
+    assert_eq!(r.feed.fed, 900);
+    assert_eq!(r.initial.len(), 900);
+    assert!(r.particles_in_funnel > 700, "{}", r.particles_in_funnel);
+    assert_eq!(
+        r.particles_in_heap + r.particles_in_funnel + r.fell_off_plate,
+        900
+    );
+    // Nothing is fed: no feed warning.
+    assert!(
+        !r.warnings
+            .iter()
+            .any(|w| w.contains("FEED") || w.contains("fell behind"))
+    );
+    // The default fill stays out of files (and so out of the run cache's keys).
+    let json = serde_json::to_value(small("funnel.json")).unwrap();
+    assert!(json.get("fill").is_none());
+    assert_eq!(serde_json::to_value(&s).unwrap()["fill"], "at_once");
+}
+
+#[test]
 fn angle_rises_with_surface_energy() {
     let g = "soil_soil.surface_energy_j_m2";
     let (lo, lo_atan) = angles_at(&[(g, 0.5)], true);
@@ -221,6 +251,9 @@ fn bad_settings_are_refused_naming_the_field() {
     let mut s = small("funnel.json");
     s.plate_diameters = 10.0;
     check(s, "plate_diameters");
+    let mut s = small("cylinder.json");
+    s.fill = FillMode::AtOnce;
+    check(s, "fill");
     let e = HeapTest {
         model: table1(),
         layer: 0,

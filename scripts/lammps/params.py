@@ -6,7 +6,10 @@ Prints `-var NAME VALUE` pairs for `lmp`. Experiment knob: FRICTION_SCALE=k mult
 soil-soil sliding, rolling and twisting coefficients by k (default 1: the mapping), to mimic our
 larger friction base (docs/lammps.md, difference 1); ROLLING_SCALE=k multiplies the soil-soil
 rolling and twisting coefficients alone (0: no rolling resistance between grains, where the two
-rolling models cannot differ; difference 2); ZONE_DIAMETERS=h pours from a zone h
+rolling models cannot differ; difference 2); INITIAL=initial.csv and DATA=file: the at-once fill
+(`subsoil repose --fill at-once` writes initial.csv): LAMMPS starts from the same particles, which
+params.py writes to DATA as a data file, with a feed tube up to just above the highest one;
+ZONE_DIAMETERS=h pours from a zone h
 particle diameters tall instead of funnel.json's, so that `fix pour`'s batches are smaller (one
 batch per fall through the zone; difference 7). The mapping is written down in docs/lammps.md; every
 number here is derived from the same files our run read (Table 1, funnel.json) and from our
@@ -47,6 +50,28 @@ def tsuji_input_for(e_ours):
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+def at_once(csv_path, data_path, rho, r_max, d, box_xy):
+    """Writes our at-once fill (x_m,y_m,z_m,radius_m) as a LAMMPS data file; the deck's variables."""
+    rows = []
+    with open(csv_path) as f:
+        header = f.readline().strip()
+        if header != "x_m,y_m,z_m,radius_m":
+            sys.exit(f"{csv_path}: header {header!r}, expected x_m,y_m,z_m,radius_m")
+        for line in f:
+            if line.strip():
+                rows.append([float(x) for x in line.split(",")])
+    top = max(z + r for _, _, z, r in rows)
+    with open(data_path, "w") as out:
+        out.write(f"At-once funnel fill from {csv_path}\n\n{len(rows)} atoms\n1 atom types\n\n")
+        out.write(f"{-box_xy} {box_xy} xlo xhi\n{-box_xy} {box_xy} ylo yhi\n")
+        out.write(f"{-4 * d} {top + 6 * d} zlo zhi\n\nAtoms # sphere\n\n")
+        for i, (x, y, z, r) in enumerate(rows, 1):
+            out.write(f"{i} 1 {2 * r:.12g} {rho:.12g} {x:.12g} {y:.12g} {z:.12g}\n")
+    # The tube reaches above the fill (ours is taller; nothing rises, so above the fill it
+    # cannot matter) and at least a diameter above the rim (the region needs a height).
+    return {"fill": "at_once", "data": data_path, "z_tube_above_fill": top + 1.05 * r_max}
 
 
 def main():
@@ -186,6 +211,13 @@ def main():
         "v_in": v_in,
         "volfrac": volfrac,
     }
+    initial = os.environ.get("INITIAL")
+    if initial:
+        v.update(at_once(initial, os.environ["DATA"], rho, r_max, d, v["box_xy"]))
+        v["z_tube"] = max(v.pop("z_tube_above_fill"), z_rim + d)
+        v["box_zhi"] = max(v["box_zhi"], v["z_tube"] + 6 * d)
+    else:
+        v["fill"] = "metered"
     print(" ".join(f"-var {k} {val:.12g}" if isinstance(val, float) else f"-var {k} {val}"
                    for k, val in v.items()))
     sys.stderr.write(

@@ -5,6 +5,9 @@
 # time step); e.g. from `subsoil repose --layer LAYER --out DIR`. Writes under
 # ${RUNS:-/work/runs/lammps}/LAYER/seed-SEED/: final.dump, log.lammps, status, measure.json.
 # Serial LAMMPS at nice 5 (the machine is shared). Prints the measurement's JSON.
+# FILL=at_once: start from our at-once fill (initial.csv beside OURS_RESULT_JSON, from
+# `subsoil repose --fill at-once --out DIR`) instead of a metered pour. FUNNEL=file: funnel
+# settings other than calibration/funnel.json (the same file our run used).
 set -euo pipefail
 layer=${1:?layer name}
 seed=${2:?seed}
@@ -15,7 +18,13 @@ subsoil=${SUBSOIL:-$root/target/release/subsoil}
 lmp=${LMP:-lmp}
 mkdir -p "$dir"
 cd "$root"
-vars=$(python3 scripts/lammps/params.py "$layer" "$seed" "$ours")
+measure_fill=()
+if [ "${FILL:-metered}" = at_once ]; then
+  export INITIAL="$(dirname "$ours")/initial.csv" DATA="$dir/initial.data"
+  measure_fill=(--fill at-once)
+fi
+funnel=${FUNNEL:-calibration/funnel.json}
+vars=$(python3 scripts/lammps/params.py "$layer" "$seed" "$ours" calibration/table1.json "$funnel")
 start=$(date +%s.%N)
 # shellcheck disable=SC2086  # $vars is a list of -var NAME VALUE words
 nice -n 5 "$lmp" -in scripts/lammps/in.funnel -log "$dir/log.lammps" -screen none \
@@ -25,7 +34,7 @@ read -r _ settled _ time_s _ feed_end _ fed _ in_funnel _ ke < "$dir/status"
 flag=""
 [ "$settled" = 1 ] || flag="--unsettled"
 # shellcheck disable=SC2086
-"$subsoil" repose --layer "$layer" --measure "$dir/final.dump" $flag --out "$dir" --json \
+"$subsoil" repose --layer "$layer" --measure "$dir/final.dump" --spec "$funnel" $flag "${measure_fill[@]}" --out "$dir" --json \
   > "$dir/measure.json"
 python3 - "$dir" "$wall" "$settled" "$time_s" "$feed_end" "$fed" <<'PY'
 import json, sys

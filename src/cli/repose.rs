@@ -8,9 +8,19 @@ use subsoil::io::write_atomic;
 use subsoil::scenario::repose::foreign::{ForeignHeapResult, measure_funnel_heap, read_particles};
 use subsoil::scenario::repose::silhouette::{Heap, plot_profile};
 use subsoil::scenario::repose::{
-    HeapTest, HeapTestResult, HeapTestSpec, Progress, TestKind, summarise,
+    FillMode, HeapTest, HeapTestResult, HeapTestSpec, Progress, TestKind, summarise,
 };
 use subsoil::soil::SoilModel;
+
+/// How a funnel is filled, on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FillArg {
+    /// Generated over time above the rim (the study's way).
+    Metered,
+    /// Placed in the funnel (and a feed tube) at t = 0, released with the orifice open; writes
+    /// `initial.csv` so another code can start from the same particles.
+    AtOnce,
+}
 
 /// Which test, on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -50,6 +60,9 @@ pub struct ReposeArgs {
     /// Override the funnel's orifice, particle diameters.
     #[arg(long)]
     orifice_diameters: Option<f64>,
+    /// Override how the funnel is filled (default: the settings file's, metered unless it says).
+    #[arg(long, value_enum)]
+    fill: Option<FillArg>,
     /// Output folder (default: results/repose/<test>/<layer>).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -90,6 +103,11 @@ pub fn run(a: ReposeArgs) -> anyhow::Result<()> {
     }
     if let (Some(o), Some(f)) = (a.orifice_diameters, spec.funnel.as_mut()) {
         f.orifice_diameters = o;
+    }
+    match a.fill {
+        Some(FillArg::Metered) => spec.fill = FillMode::Metered,
+        Some(FillArg::AtOnce) => spec.fill = FillMode::AtOnce,
+        None => {}
     }
     spec.validate("command line")?;
     let layer = model.layer_index(&a.layer)?;
@@ -347,6 +365,14 @@ fn write_run(dir: &Path, spec: &HeapTestSpec, result: &HeapTestResult) -> anyhow
             &[],
         )?;
         write_mesh_vtp(&dir.join("plate.vtp"), &result.plate, &[], &[])?;
+    }
+    if !result.initial.is_empty() {
+        // The at-once fill's particles at t = 0, for another code to start from.
+        let mut csv = String::from("x_m,y_m,z_m,radius_m\n");
+        for [x, y, z, r] in &result.initial {
+            csv.push_str(&format!("{x:e},{y:e},{z:e},{r:e}\n"));
+        }
+        write_atomic(&dir.join("initial.csv"), csv.as_bytes())?;
     }
     write_atomic(
         &dir.join("result.json"),

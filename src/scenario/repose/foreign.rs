@@ -300,7 +300,11 @@ pub fn measure_funnel_heap(
         });
     }
     let d = 2.0 * radius_m;
-    let g = spec.funnel_geometry(spec.funnel_shape(SOURCE)?, d);
+    let mut g = spec.funnel_geometry(spec.funnel_shape(SOURCE)?, d);
+    if spec.fill == super::spec::FillMode::AtOnce {
+        // The other code's feed tube stands on the rim; whatever is left in it is in the funnel.
+        g.tube_height = f64::INFINITY;
+    }
     let inside: Vec<bool> = set
         .positions
         .iter()

@@ -4,7 +4,9 @@
 //! Phases, in simulated time:
 //! 1. **Feed**: particles of one layer are generated in a feed zone (funnel: a disc above the
 //!    cone's rim; cylinder: inside the tube above its fill height) at `feed.rate_per_s` with a
-//!    downward `inlet_speed_m_s` until the particle count has been fed.
+//!    downward `inlet_speed_m_s` until the particle count has been fed. With `fill: "at_once"`
+//!    (funnel only) there is no feed: every particle is placed in the funnel and its feed tube at
+//!    `t = 0` (`at_once.rs`) and the run starts at phase 3.
 //! 2. **Cylinder only**: run to rest, then lift the tube at `lift_speed_mm_s` until its bottom is
 //!    `lift_clearance_diameters` above the top of the material.
 //! 3. **Rest**: at least `min_rest_time_s` after the last phase, until the kinetic energy per
@@ -16,10 +18,11 @@
 //! fall off a real plate; removal resets all contact springs, so it is done only when it happens).
 //! The heap is every particle on the plate outside the funnel (tube) and below the orifice.
 
+use super::at_once::at_once_fill;
 use super::geometry::{FunnelGeometry, TubeGeometry, plate_disc};
 use super::outcome::{FinalState, Outcome, read_heap};
 use super::silhouette::{HeapShape, ReposeAngle};
-use super::spec::{HeapTestSpec, TestKind};
+use super::spec::{FillMode, HeapTestSpec, TestKind};
 use crate::dem::mesh::{TriMesh, Vec3};
 use crate::dem::simulation::{SimConfig, Simulation, time_step_from_fraction};
 use crate::dem::surface::{Motion, MovingMesh};
@@ -158,6 +161,10 @@ pub struct HeapTestResult {
     pub repose: Option<ReposeAngle>,
     /// Anything the user should know about this run.
     pub warnings: Vec<String>,
+    /// At-once fill: every particle's centre and radius at `t = 0`, m (`initial.csv`; empty for a
+    /// metered pour).
+    #[serde(skip)]
+    pub initial: Vec<[f64; 4]>,
     /// Final centres of all particles, m (in the `.vtp`, not in `result.json`).
     #[serde(skip)]
     pub positions: Vec<[f64; 3]>,
@@ -239,16 +246,22 @@ impl HeapTest {
         let unit_weight =
             soil.particle_density_kg_m3 * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3) * G * d;
 
-        // Boundaries and feed zone.
+        // Boundaries and feed zone (the at-once fill's particles, too).
+        let mut initial: Vec<(Vec3, f64)> = Vec::new();
         let zone_height = spec.feed.zone_height_diameters * d;
         let (boundary, shell, zone_centre, zone_radius, top_z, lift) = match spec.test {
             TestKind::Funnel => {
                 let f = spec.funnel_shape("heap test")?;
-                let g = spec.funnel_geometry(f, d);
+                let mut g = spec.funnel_geometry(f, d);
+                if spec.fill == FillMode::AtOnce {
+                    let fill = at_once_fill(g, total, radius, spread, self.seed)?;
+                    g = fill.geometry;
+                    initial = fill.particles;
+                }
                 let shell = g.shell_mesh(spec.mesh_segments, spec.mesh_row_diameters * d);
                 let centre = Vec3::new(0.0, 0.0, g.rim_z() + r_max);
                 let zone_radius = (0.8 * g.top_radius - r_max).max(r_max);
-                let top = g.rim_z() + zone_height + 2.0 * d;
+                let top = g.top_z() + zone_height + 2.0 * d;
                 (Boundary::Funnel(g), shell, centre, zone_radius, top, 0.0)
             }
             TestKind::Cylinder => {
@@ -294,6 +307,11 @@ impl HeapTest {
             Motion::Fixed,
             Vec3::zeros(),
         ));
+        for (p, r) in &initial {
+            sim.add_particle(*p, *r, self.layer, 0)?;
+        }
+        // At once: nothing is fed, the fill is released at t = 0.
+        let at_once = !initial.is_empty();
         let mut feed = MeteredFeed::new(
             FeedSpec {
                 centre: zone_centre,
@@ -324,7 +342,7 @@ impl HeapTest {
 
         let start = Instant::now();
         let chunk = ((spec.check_interval_s / dt).round() as u64).max(1);
-        let mut phase = Phase::Feed;
+        let mut phase = if at_once { Phase::Rest } else { Phase::Feed };
         let mut phase_end = 0.0;
         let mut fell_off = 0usize;
         let mut inside_before = usize::MAX;
@@ -354,7 +372,7 @@ impl HeapTest {
                 phase,
                 time_s: sim.time(),
                 time_limit_s: spec.time_limit_s,
-                fed: feed.report().fed,
+                fed: if at_once { total } else { feed.report().fed },
                 total,
                 kinetic_energy_ratio: ke_ratio,
             });
@@ -398,8 +416,21 @@ impl HeapTest {
             }
         }
         let wall_s = start.elapsed().as_secs_f64();
-        let report = feed.report();
-        if !feed.done() {
+        let report = if at_once {
+            FeedReport {
+                fed: total,
+                total,
+                rate_per_s: 0.0,
+                start_s: 0.0,
+                end_s: 0.0,
+                max_backlog: 0,
+            }
+        } else {
+            feed.report()
+        };
+        if at_once {
+            // Nothing was fed; no feed warnings.
+        } else if !feed.done() {
             warnings.push(format!(
                 "FEED UNFINISHED: only {} of {} particles were generated by the time limit {} s \
                  (the feed zone stayed full: the funnel passes less than the {} particles/s asked \
@@ -503,6 +534,7 @@ impl HeapTest {
             shape,
             repose,
             warnings,
+            initial: initial.iter().map(|(p, r)| [p.x, p.y, p.z, *r]).collect(),
             radii: p.radius.clone(),
             velocities: p.velocity.iter().map(|v| [v.x, v.y, v.z]).collect(),
             positions,

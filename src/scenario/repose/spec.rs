@@ -30,6 +30,26 @@ impl TestKind {
     }
 }
 
+/// How the particles enter a funnel test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FillMode {
+    /// Generated over time in the feed zone above the rim (the study's way and the default).
+    #[default]
+    Metered,
+    /// All placed at `t = 0` on a jittered lattice filling the funnel (and a feed tube on its rim
+    /// as tall as they need), released with the orifice open: the funnel test as it was before the
+    /// metered pour, kept for the cross-code check (`docs/lammps.md`). Funnel only.
+    AtOnce,
+}
+
+impl FillMode {
+    /// Whether this is the default (then it is left out of files and of the run cache's key).
+    pub fn is_metered(&self) -> bool {
+        *self == FillMode::Metered
+    }
+}
+
 /// The funnel (`docs/repose.md`), in particle diameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -129,6 +149,10 @@ pub struct HeapTestSpec {
     /// run cache's key) when it is the default.
     #[serde(default, skip_serializing_if = "RollingModel::is_default")]
     pub rolling_model: RollingModel,
+    /// How the particles enter (funnel only): `metered` (the default, left out of files and keys)
+    /// or `at_once`.
+    #[serde(default, skip_serializing_if = "FillMode::is_metered")]
+    pub fill: FillMode,
 }
 
 impl HeapTestSpec {
@@ -178,6 +202,14 @@ impl HeapTestSpec {
             ("check_interval_s", self.check_interval_s),
             ("rest_kinetic_energy_ratio", self.rest_kinetic_energy_ratio),
         ];
+        if self.fill == FillMode::AtOnce && self.test != TestKind::Funnel {
+            return bad(
+                "fill",
+                "is \"at_once\", which only the funnel test has; leave it out for the cylinder \
+                 (its tube is filled by a metered pour)"
+                    .into(),
+            );
+        }
         match self.test {
             TestKind::Funnel => {
                 let f = self.funnel_shape(source)?;
