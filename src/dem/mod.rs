@@ -17,7 +17,7 @@ mod wall_reach;
 pub use material::{Material, MaterialSet, PairCoefficients};
 pub use mesh::{TriMesh, Vec3};
 pub use simulation::{SimConfig, Simulation};
-pub use sleep::SleepSettings;
+pub use sleep::{ActiveRegion, SleepSettings};
 pub use surface::{Motion, MovingMesh, PlaneWall};
 pub use vector_units::VectorUnits;
 

@@ -151,11 +151,37 @@ impl SleepState {
     }
 }
 
-/// Sleeping particles of a simulation: the settings and the state.
+/// A frozen far field: an axis-aligned box inside which every particle is awake. When the box
+/// is set with `freeze_outside`, every particle outside it falls asleep at the next sleep stage,
+/// whatever its motion; a held particle then wakes when the box reaches it or when its net force
+/// departs from its value at freezing (the wake rule above: a push from the disturbed soil
+/// releases it), and once awake outside the box it stays awake. With a box, the calm rule is not
+/// used. The box is the caller's to move (a tool pass moves it with the tool); every decision
+/// is per particle at the sleep stage, so results stay thread-independent.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ActiveRegion {
+    /// Lower corner, m.
+    pub lo: Vec3,
+    /// Upper corner, m.
+    pub hi: Vec3,
+}
+
+impl ActiveRegion {
+    /// Whether the centre `x` lies inside (bounds included).
+    pub fn contains(&self, x: &Vec3) -> bool {
+        (0..3).all(|k| x[k] >= self.lo[k] && x[k] <= self.hi[k])
+    }
+}
+
+/// Sleeping particles of a simulation: the settings, the state and, for a frozen far field,
+/// the active region.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub(crate) struct Sleep {
     pub settings: SleepSettings,
     pub state: SleepState,
+    pub region: Option<ActiveRegion>,
+    /// Freeze every particle outside `region` at the next sleep stage.
+    pub freeze_pending: bool,
 }
 
 /// What the sleep stage decides for one particle at the end of a step.
@@ -258,6 +284,43 @@ pub(crate) fn decide(
         Decision::FallsAsleep
     } else {
         Decision::Awake
+    }
+}
+
+/// The decision under a frozen far field: asleep outside `region`, awake inside. A particle
+/// that wakes starts a fresh calm window, as after any wake.
+pub(crate) fn decide_by_region(
+    e: Entry<'_>,
+    x: &Vec3,
+    force: &Vec3,
+    region: &ActiveRegion,
+    freeze: bool,
+    limits: &Limits,
+    calm_steps: u32,
+) -> Decision {
+    match (e.asleep, region.contains(x)) {
+        (true, true) => {
+            restart(e, x);
+            Decision::Wakes
+        }
+        (true, false) => {
+            // The wake rule of a sleeper, as in `decide`.
+            let a = 4.0 / f64::from(calm_steps.max(4));
+            *e.departure += (force + e.frozen - *e.reference - *e.departure) * a;
+            if e.departure.norm_squared() > limits.wake_force * limits.wake_force {
+                restart(e, x);
+                Decision::Wakes
+            } else {
+                Decision::Asleep
+            }
+        }
+        (false, false) if freeze => {
+            *e.reference = *force;
+            *e.departure = Vec3::zeros();
+            restart(e, x);
+            Decision::FallsAsleep
+        }
+        (false, _) => Decision::Awake,
     }
 }
 

@@ -12,7 +12,7 @@ use subsoil::scenario::soil_bin::bed::{Bed, layer_of, prepared_bed};
 use subsoil::scenario::soil_bin::outputs::{
     FinishedCase, fill_standard_errors_from_case, finished_case, write_forces_csv,
 };
-use subsoil::scenario::soil_bin::spec::BinSpec;
+use subsoil::scenario::soil_bin::spec::{ActiveWindow, BinSpec};
 use subsoil::scenario::soil_bin::tool_pass::{
     PassEvent, PassKey, TillOutcome, pass_inputs, run_tool_pass,
 };
@@ -311,4 +311,28 @@ fn a_pass_may_step_finer_than_its_bed() {
         .unwrap()
         .to_string();
     assert!(e.contains("time_step"), "{e}");
+}
+
+#[test]
+fn a_frozen_far_field_holds_the_soil_ahead_until_the_tool_comes() {
+    // Issue 21's active window: particles more than 100 mm ahead of the plate are held, those
+    // it nears are released. The 400 mm tiny bin starts more than half held; the held share
+    // falls as the plate travels; the draft stays within this bed's run-to-run scatter (±25 %).
+    let mesh = plate(0.1, 0.06);
+    let awake = pass(&mesh, 0.06, 5.0);
+    let mut held = bed().clone();
+    held.spec.active_window = Some(ActiveWindow { ahead_mm: 100.0 });
+    assert_ne!(
+        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(&held, "plate", &mesh, 0.06, 5.0),
+        "a pass with a frozen far field must not reuse one without"
+    );
+    let mut quiet = |_: PassEvent<'_>| {};
+    let on = run_tool_pass(&held, "plate", &mesh, 0.06, 5.0, None, &mut quiet).unwrap();
+    let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
+    assert!(f[0] < 0.5, "awake at the start {}", f[0]);
+    assert!(f[f.len() - 1] > f[0] + 0.2, "{f:?}");
+    assert!(f.windows(2).all(|w| w[1] >= w[0] - 0.02), "{f:?}");
+    let ratio = on.result.draft_n / awake.result.draft_n;
+    assert!((ratio - 1.0).abs() < 0.25, "draft held/awake {ratio}");
 }

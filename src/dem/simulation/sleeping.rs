@@ -6,7 +6,7 @@ use super::Simulation;
 use crate::dem::kernel::{Motion, PairKernel};
 use crate::dem::mesh::Vec3;
 use crate::dem::sleep::{
-    self, ASLEEP, AWAKE, Decision, Entry, Limits, Sleep, SleepSettings, SleepState,
+    self, ASLEEP, AWAKE, ActiveRegion, Decision, Entry, Limits, Sleep, SleepSettings, SleepState,
 };
 use crate::error::Result;
 use rayon::prelude::*;
@@ -22,8 +22,30 @@ impl Simulation {
         self.sleep = settings.map(|settings| Sleep {
             settings,
             state: SleepState::awake(x),
+            region: None,
+            freeze_pending: false,
         });
         Ok(())
+    }
+
+    /// A frozen far field ([`ActiveRegion`]): from the next sleep stage on, particles inside
+    /// `region` are awake; with `freeze_outside`, every particle outside falls asleep there
+    /// (held until the region reaches it or a push departs its force, by the settings' wake
+    /// threshold). The calm rule is not used while a region is set. Switches sleeping particles
+    /// on with the default thresholds if they were off. `None` ends the region.
+    pub fn set_active_region(&mut self, region: Option<ActiveRegion>, freeze_outside: bool) {
+        if self.sleep.is_none() && region.is_some() {
+            self.sleep = Some(Sleep {
+                settings: SleepSettings::default(),
+                state: SleepState::awake(&self.particles.position),
+                region: None,
+                freeze_pending: false,
+            });
+        }
+        if let Some(s) = &mut self.sleep {
+            s.region = region;
+            s.freeze_pending = freeze_outside && region.is_some();
+        }
     }
 
     /// The settings of sleeping particles, if they sleep.
@@ -67,6 +89,8 @@ impl Simulation {
     pub(super) fn sleep_stage(&mut self) {
         let Some(sl) = &mut self.sleep else { return };
         let settings = sl.settings;
+        let region = sl.region;
+        let freeze = std::mem::take(&mut sl.freeze_pending);
         let g = self.config.gravity.norm();
         let window_s = f64::from(settings.calm_steps) * self.config.time_step;
         let nl = &self.neighbors;
@@ -103,17 +127,29 @@ impl Simulation {
                         departure: &mut departure[k],
                         frozen: &frozen[k],
                     };
-                    let d = sleep::decide(
-                        entry,
-                        &p.position[i],
-                        &w[k],
-                        &p.force[i],
-                        r,
-                        &Limits::new(&settings, g, r, m),
-                        settings.calm_steps,
-                        window_s,
-                        !nl.triangles(i).is_empty(),
-                    );
+                    let d = if let Some(region) = &region {
+                        sleep::decide_by_region(
+                            entry,
+                            &p.position[i],
+                            &p.force[i],
+                            region,
+                            freeze,
+                            &Limits::new(&settings, g, r, m),
+                            settings.calm_steps,
+                        )
+                    } else {
+                        sleep::decide(
+                            entry,
+                            &p.position[i],
+                            &w[k],
+                            &p.force[i],
+                            r,
+                            &Limits::new(&settings, g, r, m),
+                            settings.calm_steps,
+                            window_s,
+                            !nl.triangles(i).is_empty(),
+                        )
+                    };
                     status[k] = match d {
                         Decision::Awake => continue,
                         Decision::Wakes => {

@@ -105,10 +105,13 @@ pub fn prepared_bed(
     if path.exists() {
         match Bed::load(&path) {
             // The soil file's contents count too: an edited material makes another bed.
-            Ok(mut bed) if bed.spec.preset == spec.preset && bed.model == bed_model(spec)? => {
+            Ok(mut bed)
+                if bed.spec.preset.same_bed(&spec.preset) && bed.model == bed_model(spec)? =>
+            {
                 // The pass settings are not stored with a bed: the bin file's hold.
                 bed.spec.sleep = spec.sleep;
                 bed.spec.pass_time_step_fraction = spec.pass_time_step_fraction;
+                bed.spec.active_window = spec.active_window;
                 return Ok(bed);
             }
             Ok(_) => observer.observe(Event::Note(format!(

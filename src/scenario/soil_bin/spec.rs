@@ -76,6 +76,35 @@ pub struct PresetEntry {
     /// bed's `time_step_fraction` (the bed is prepared with that); absent: the bed's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pass_time_step_fraction: Option<f64>,
+    /// A frozen far field during a tool pass (issue 21's active window); absent: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active_window: Option<ActiveWindow>,
+}
+
+/// A frozen far field for a tool pass (`docs/physics.md#sleeping-particles`): at the pass's
+/// start every particle farther than `ahead_mm` in front of the tool is frozen (held asleep);
+/// the window moves with the tool, set once per force record, and releases what it reaches;
+/// a held particle pushed by the disturbed soil (its net force departs by the sleep settings'
+/// wake threshold) is released too.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActiveWindow {
+    /// Frozen beyond this distance ahead of the tool's front, mm.
+    pub ahead_mm: f64,
+}
+
+impl ActiveWindow {
+    /// Checks that the distance is positive.
+    pub fn validate(&self, source: &str) -> Result<()> {
+        if !(self.ahead_mm.is_finite() && self.ahead_mm > 0.0) {
+            return Err(Error::field(
+                source,
+                "active_window.ahead_mm",
+                format!("is {}; must be a positive distance in mm", self.ahead_mm),
+            ));
+        }
+        Ok(())
+    }
 }
 
 // By hand: serde's `flatten` would switch off `BinPreset`'s refusal of unknown fields.
@@ -83,22 +112,26 @@ impl<'de> Deserialize<'de> for PresetEntry {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
         use serde::de::Error as _;
         let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
-        let sleep = map
-            .remove("sleep")
-            .map(serde_json::from_value)
-            .transpose()
-            .map_err(|e| D::Error::custom(format!("sleep: {e}")))?;
-        let pass_time_step_fraction = map
-            .remove("pass_time_step_fraction")
-            .map(serde_json::from_value)
-            .transpose()
-            .map_err(|e| D::Error::custom(format!("pass_time_step_fraction: {e}")))?;
+        // A pass setting, taken out before the bed's values are read.
+        fn take<T: serde::de::DeserializeOwned, E: serde::de::Error>(
+            map: &mut serde_json::Map<String, serde_json::Value>,
+            key: &str,
+        ) -> std::result::Result<Option<T>, E> {
+            map.remove(key)
+                .map(serde_json::from_value)
+                .transpose()
+                .map_err(|e| E::custom(format!("{key}: {e}")))
+        }
+        let sleep = take(&mut map, "sleep")?;
+        let pass_time_step_fraction = take(&mut map, "pass_time_step_fraction")?;
+        let active_window = take(&mut map, "active_window")?;
         let preset =
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
         Ok(Self {
             preset,
             sleep,
             pass_time_step_fraction,
+            active_window,
         })
     }
 }
@@ -118,6 +151,23 @@ pub struct BinSpec {
     /// A tool pass's own time-step fraction (not stored with a bed; see [`PresetEntry`]).
     #[serde(skip)]
     pub pass_time_step_fraction: Option<f64>,
+    /// A tool pass's frozen far field (not stored with a bed; see [`PresetEntry`]).
+    #[serde(skip)]
+    pub active_window: Option<ActiveWindow>,
+}
+
+impl BinPreset {
+    /// Whether a bed made with `self` is the bed `other` would make: every value but the
+    /// descriptive note.
+    pub fn same_bed(&self, other: &BinPreset) -> bool {
+        BinPreset {
+            note: String::new(),
+            ..self.clone()
+        } == BinPreset {
+            note: String::new(),
+            ..other.clone()
+        }
+    }
 }
 
 impl BinSpec {
@@ -147,9 +197,13 @@ impl BinSpec {
             preset,
             sleep,
             pass_time_step_fraction,
+            active_window,
         } = entry;
         if let Some(s) = &sleep {
             s.validate()?;
+        }
+        if let Some(w) = &active_window {
+            w.validate(&path.display().to_string())?;
         }
         if let Some(f) = pass_time_step_fraction
             && !(f.is_finite() && f > 0.0 && f <= 0.4)
@@ -166,6 +220,7 @@ impl BinSpec {
             preset,
             sleep,
             pass_time_step_fraction,
+            active_window,
         };
         spec.validate(&path.display().to_string())?;
         Ok(spec)
@@ -291,7 +346,10 @@ mod tests {
     }
 
     fn load(text: &str) -> Result<BinSpec> {
-        let dir = std::env::temp_dir().join(format!("subsoil-spec-{}", std::process::id()));
+        // One folder per call: the tests run in parallel.
+        static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("subsoil-spec-{}-{n}", std::process::id()));
         std::fs::create_dir_all(dir.join("calibration")).unwrap();
         let path = dir.join("calibration/soil_bin.json");
         std::fs::write(&path, text).unwrap();
@@ -317,5 +375,34 @@ mod tests {
         ))
         .unwrap_err();
         assert!(bad.to_string().contains("speed_fraction"), "{bad}");
+    }
+
+    #[test]
+    fn pass_time_step_and_active_window_are_pass_settings_checked_on_load() {
+        let plain = load(&file_with("")).unwrap();
+        let both = load(&file_with(
+            r#""pass_time_step_fraction": 0.05, "active_window": { "ahead_mm": 300.0 },"#,
+        ))
+        .unwrap();
+        assert_eq!(both.pass_time_step_fraction, Some(0.05));
+        assert_eq!(both.active_window, Some(ActiveWindow { ahead_mm: 300.0 }));
+        assert_eq!(both.preset, plain.preset);
+        for (extra, field) in [
+            (
+                r#""pass_time_step_fraction": 0.9,"#,
+                "pass_time_step_fraction",
+            ),
+            (r#""active_window": { "ahead_mm": -1.0 },"#, "ahead_mm"),
+            (r#""active_window": { "ahead": 300.0 },"#, "ahead"),
+        ] {
+            let e = load(&file_with(extra)).unwrap_err().to_string();
+            assert!(e.contains(field), "{field}: {e}");
+        }
+        // A bed made under another note is the same bed.
+        let mut renamed = plain.preset.clone();
+        renamed.note = "another note".into();
+        assert!(renamed.same_bed(&plain.preset));
+        renamed.length_mm += 1.0;
+        assert!(!renamed.same_bed(&plain.preset));
     }
 }

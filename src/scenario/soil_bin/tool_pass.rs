@@ -5,6 +5,7 @@
 use super::bed::{Bed, MARKER_BIT, layer_of};
 use super::disturbance::{DisturbanceConfig, DisturbanceReport, disturbance_metrics};
 use super::steady_window::{SteadyWindow, SteadyWindowOptions, steady_window};
+use crate::dem::ActiveRegion;
 use crate::dem::checkpoint;
 use crate::dem::mesh::{TriMesh, Vec3};
 use crate::dem::simulation::Simulation;
@@ -191,7 +192,11 @@ pub fn pass_inputs(
         }
         h.bytes(&s.calm_steps.to_le_bytes());
     }
-    // Likewise a pass's own time step.
+    // Likewise a frozen far field and a pass's own time step.
+    if let Some(w) = &bed.spec.active_window {
+        h.bytes(b"active_window");
+        h.f64(w.ahead_mm);
+    }
     if let Some(f) = bed.spec.pass_time_step_fraction {
         h.bytes(b"pass_time_step_fraction");
         h.f64(f);
@@ -407,6 +412,21 @@ pub fn run_tool_pass(
         let mut awake = 0.0;
         let t0 = state.sim.time();
         let in_cloud = t0 <= mid && mid < t0 + steps_per_sample as f64 * dt;
+        if let Some(w) = &bed.spec.active_window {
+            // The window around the tool as it is now; it moves k.speed · save interval per
+            // record, far less than any useful margin ahead.
+            let front = state.sim.meshes()[tool_index].torque_reference.x;
+            let far = 1e3;
+            // Everything outside is frozen once, at the first record; afterwards the window
+            // only releases.
+            state.sim.set_active_region(
+                Some(ActiveRegion {
+                    lo: Vec3::new(-far, -far, -far),
+                    hi: Vec3::new(front + 1e-3 * w.ahead_mm, far, far),
+                }),
+                state.samples.is_empty(),
+            );
+        }
         for _ in 0..steps_per_sample {
             state.sim.step()?;
             let m = &state.sim.meshes()[tool_index];
