@@ -6,7 +6,7 @@ use super::run_case::{PASS_FORMAT, PassCase};
 use anyhow::Context;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use subsoil::design::{Design, build_mesh, load_design};
+use subsoil::design::{Design, build_mesh, build_tool, load_design};
 use subsoil::experiment::{Executor, PendingCase, SlurmExecutor, write_json_atomic};
 use subsoil::scenario::soil_bin::bed::Bed;
 use subsoil::scenario::soil_bin::outputs::{
@@ -46,7 +46,7 @@ pub fn run_case(
     force: bool,
 ) -> anyhow::Result<TillResult> {
     let design = load_design(design_path)?;
-    let mesh = build_mesh(&design)?;
+    let (mesh, parts) = build_tool(&design)?;
     let inputs = pass_inputs(
         bed,
         design.name(),
@@ -112,6 +112,7 @@ pub fn run_case(
         bed,
         design.name(),
         &mesh,
+        &parts,
         design.working_depth_m(),
         speed_kmh,
         Some(&out.join("resume.state")),
@@ -174,6 +175,21 @@ fn print_result(r: &TillResult) {
         "  d = {:.3}, q = {:.3}, w = {:.3}; At {:.0}, Ad {:.0}, Ae {:.0}, Ap {:.0}, Apd {:.0} mm²; {} particles, {:.1} s wall",
         r.d, r.q, r.w, r.at_mm2, r.ad_mm2, r.ae_mm2, r.ap_mm2, r.apd_mm2, r.particles, r.wall_s
     );
+    if let Some(parts) = &r.parts {
+        let each: Vec<String> = parts
+            .iter()
+            .map(|p| {
+                format!(
+                    "{} {:.1} ± {:.1} N ({:.0} %)",
+                    p.part.name(),
+                    p.draft_n,
+                    p.draft_se_n,
+                    100.0 * p.draft_n / r.draft_n
+                )
+            })
+            .collect();
+        println!("  draft by part: {}", each.join(", "));
+    }
 }
 
 #[derive(clap::Args, Debug)]

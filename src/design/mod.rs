@@ -336,18 +336,60 @@ fn stl_mesh(s: &StlDesign, file: &str) -> Result<TriMesh> {
     Ok(mesh)
 }
 
+/// A part of a parametric tool, for splitting the force on it (the soil-bin pass reports
+/// the draft on each).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ToolPart {
+    /// The shank's leading edge: the bevel (or blunt-edge) strips from the edge line to the
+    /// lateral faces.
+    Edge,
+    /// The rest of the shank: lateral faces (grooves included), rear strip, caps.
+    #[default]
+    Shank,
+    /// The sweep tine.
+    Tine,
+}
+
+impl ToolPart {
+    /// Every part, in the order of [`ToolPart::index`].
+    pub const ALL: [ToolPart; 3] = [ToolPart::Edge, ToolPart::Shank, ToolPart::Tine];
+
+    /// Position in [`ToolPart::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Lower-case name, as in file columns.
+    pub fn name(self) -> &'static str {
+        match self {
+            ToolPart::Edge => "edge",
+            ToolPart::Shank => "shank",
+            ToolPart::Tine => "tine",
+        }
+    }
+}
+
 /// The tool's triangle mesh in metres (frame in the module doc).
 pub fn build_mesh(design: &Design) -> Result<TriMesh> {
+    Ok(build_tool(design)?.0)
+}
+
+/// The tool's mesh and the part of each of its triangles (empty for an STL design, whose
+/// parts are unknown).
+pub fn build_tool(design: &Design) -> Result<(TriMesh, Vec<ToolPart>)> {
     let lbl = label(design);
     match design {
-        Design::Stl(s) => stl_mesh(s, &lbl),
+        Design::Stl(s) => Ok((stl_mesh(s, &lbl)?, Vec::new())),
         Design::Parametric(p) => {
             let lay = layout_labelled(p, &lbl)?;
             let d = p.dims();
-            let mut mesh =
+            let (mut mesh, mut parts) =
                 shell::shank_shell(&lay.profile, &lay.grooves, &d, p.groove_dims(), &lbl)?;
-            mesh.append(&tine::tine_shell(&d));
-            Ok(mesh)
+            let tine = tine::tine_shell(&d);
+            parts.extend(std::iter::repeat_n(ToolPart::Tine, tine.len()));
+            mesh.append(&tine);
+            Ok((mesh, parts))
         }
     }
 }

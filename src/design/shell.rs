@@ -3,6 +3,7 @@
 //! and the top and foot caps. Every triangle is oriented by an outward hint and checked later by
 //! `TriMesh::topology`.
 
+use super::ToolPart;
 use super::claw::P2;
 use super::file::{Dims, GrooveDims};
 use super::grooves::Groove;
@@ -11,11 +12,15 @@ use super::triangulate::triangulate;
 use crate::dem::mesh::{TriMesh, Vec3};
 use crate::error::{Error, Result};
 
-/// Collects vertices and outward-oriented triangles.
+/// Collects vertices and outward-oriented triangles, each labelled with the tool part
+/// (`part`) current when it was added.
 #[derive(Debug, Default)]
 pub(crate) struct MeshBuilder {
     vertices: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
+    parts: Vec<ToolPart>,
+    /// Part of the triangles added from now on.
+    pub(crate) part: ToolPart,
 }
 
 impl MeshBuilder {
@@ -32,6 +37,7 @@ impl MeshBuilder {
             self.vertices[c as usize],
         );
         let n = (pb - pa).cross(&(pc - pa));
+        self.parts.push(self.part);
         if n.dot(&outward) >= 0.0 {
             self.triangles.push([a, b, c]);
         } else {
@@ -68,8 +74,9 @@ impl MeshBuilder {
         self.quad(a, b, c, d, centre - inside);
     }
 
-    pub(crate) fn finish(self) -> TriMesh {
-        TriMesh::new(self.vertices, self.triangles)
+    /// The mesh and the part of each triangle.
+    pub(crate) fn finish(self) -> (TriMesh, Vec<ToolPart>) {
+        (TriMesh::new(self.vertices, self.triangles), self.parts)
     }
 }
 
@@ -101,14 +108,15 @@ fn band_stations(p: &Profile, grooves: &[Groove]) -> Option<(usize, usize)> {
     Some((lo, hi))
 }
 
-/// Builds the shank shell; `file` labels errors.
+/// Builds the shank shell and the part of each triangle (the bevel strips are the
+/// [`ToolPart::Edge`], the rest [`ToolPart::Shank`]); `file` labels errors.
 pub(crate) fn shank_shell(
     p: &Profile,
     grooves: &[Groove],
     d: &Dims,
     g: Option<GrooveDims>,
     file: &str,
-) -> Result<TriMesh> {
+) -> Result<(TriMesh, Vec<ToolPart>)> {
     let n = p.lead.len();
     let h = 0.5 * d.thickness;
     let mut m = MeshBuilder::default();
@@ -122,10 +130,12 @@ pub(crate) fn shank_shell(
     let ruling = |i: usize| xz((p.rear[i] - p.lead[i]).normalize());
     for i in 0..n - 1 {
         let back = ruling(i) + ruling(i + 1);
+        // Bevel (or blunt-edge) strip, then the rear strip.
+        m.part = ToolPart::Edge;
         for s in 0..2 {
-            // Bevel (or blunt-edge) strip, then the rear strip.
             m.quad(a[i], a[i + 1], f[s][i + 1], f[s][i], ys[s] - back);
         }
+        m.part = ToolPart::Shank;
         m.quad(b[0][i], b[0][i + 1], b[1][i + 1], b[1][i], back);
     }
     // Caps: fan from the edge point over the ruling's pentagon.

@@ -2,6 +2,7 @@
 //! through the tool's lowest point and rising rearward at the lift angle. A closed shell of its
 //! own that overlaps the shank's foot (the shank is cut at the plate's mid-plane).
 
+use super::ToolPart;
 use super::file::Dims;
 use super::shell::MeshBuilder;
 use crate::dem::mesh::{TriMesh, Vec3};
@@ -19,11 +20,12 @@ pub(crate) fn plate_normal(d: &Dims) -> Vec3 {
     Vec3::new(d.lift.sin(), 0.0, d.lift.cos())
 }
 
-/// The tine as a closed, outward-oriented prism.
+/// The tine as a closed, outward-oriented prism (every triangle [`ToolPart::Tine`]).
 pub(crate) fn tine_shell(d: &Dims) -> TriMesh {
     let lo = lower_face(d);
     let up = plate_normal(d) * d.tine_thickness;
     let mut m = MeshBuilder::default();
+    m.part = ToolPart::Tine;
     let l: Vec<u32> = lo.iter().map(|p| m.vertex(*p)).collect();
     let u: Vec<u32> = lo.iter().map(|p| m.vertex(p + up)).collect();
     let centre = (lo[0] + lo[1] + lo[2]) / 3.0 + 0.5 * up;
@@ -33,5 +35,5 @@ pub(crate) fn tine_shell(d: &Dims) -> TriMesh {
         let j = (k + 1) % 3;
         m.quad_away(l[k], l[j], u[j], u[k], centre);
     }
-    m.finish()
+    m.finish().0
 }

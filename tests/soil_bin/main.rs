@@ -8,6 +8,7 @@ mod design_search;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use subsoil::dem::mesh::{TriMesh, Vec3};
+use subsoil::design::{ToolPart, build_tool, load_design};
 use subsoil::scenario::soil_bin::bed::{Bed, layer_of, prepared_bed};
 use subsoil::scenario::soil_bin::outputs::{
     FinishedCase, fill_standard_errors_from_case, finished_case, write_forces_csv,
@@ -56,7 +57,7 @@ fn plate(width: f64, depth: f64) -> TriMesh {
 
 fn pass(mesh: &TriMesh, depth: f64, speed: f64) -> TillOutcome {
     let mut quiet = |_: PassEvent<'_>| {};
-    run_tool_pass(bed(), "plate", mesh, depth, speed, None, &mut quiet).unwrap()
+    run_tool_pass(bed(), "plate", mesh, &[], depth, speed, None, &mut quiet).unwrap()
 }
 
 #[test]
@@ -215,15 +216,25 @@ fn flat_plate_draft_rises_with_immersed_area() {
 #[test]
 fn bad_input_gives_clear_errors() {
     let mut quiet = |_: PassEvent<'_>| {};
-    let e = run_tool_pass(bed(), "plate", &plate(0.1, 0.1), 0.1, 0.0, None, &mut quiet)
-        .err()
-        .unwrap()
-        .to_string();
+    let e = run_tool_pass(
+        bed(),
+        "plate",
+        &plate(0.1, 0.1),
+        &[],
+        0.1,
+        0.0,
+        None,
+        &mut quiet,
+    )
+    .err()
+    .unwrap()
+    .to_string();
     assert!(e.contains("speed_kmh"), "{e}");
     let e = run_tool_pass(
         bed(),
         "plate",
         &plate(0.1, 0.35),
+        &[],
         0.35,
         5.0,
         None,
@@ -233,10 +244,19 @@ fn bad_input_gives_clear_errors() {
     .unwrap()
     .to_string();
     assert!(e.contains("deeper than"), "{e}");
-    let e = run_tool_pass(bed(), "plate", &plate(0.5, 0.1), 0.1, 5.0, None, &mut quiet)
-        .err()
-        .unwrap()
-        .to_string();
+    let e = run_tool_pass(
+        bed(),
+        "plate",
+        &plate(0.5, 0.1),
+        &[],
+        0.1,
+        5.0,
+        None,
+        &mut quiet,
+    )
+    .err()
+    .unwrap()
+    .to_string();
     assert!(e.contains("wide"), "{e}");
     let e = Bed::load(Path::new("/nonexistent/quick-1.bed"))
         .err()
@@ -263,7 +283,7 @@ fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
         "a pass with sleeping particles must not reuse one without"
     );
     let mut quiet = |_: PassEvent<'_>| {};
-    let on = run_tool_pass(&sleepy, "plate", &mesh, 0.06, 5.0, None, &mut quiet).unwrap();
+    let on = run_tool_pass(&sleepy, "plate", &mesh, &[], 0.06, 5.0, None, &mut quiet).unwrap();
     let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
     assert!(f.iter().all(|a| (0.0..=1.0).contains(a)), "{f:?}");
     // The settled bed falls asleep before the plate reaches most of it (here ≈ 40 % early
@@ -298,7 +318,7 @@ fn a_pass_may_step_finer_than_its_bed() {
         "a pass at another time step must not reuse one at the bed's"
     );
     let mut quiet = |_: PassEvent<'_>| {};
-    let r = run_tool_pass(&fine, "plate", &mesh, 0.06, 5.0, None, &mut quiet).unwrap();
+    let r = run_tool_pass(&fine, "plate", &mesh, &[], 0.06, 5.0, None, &mut quiet).unwrap();
     let ratio = r.result.steps as f64 / coarse.result.steps as f64;
     assert!((ratio - 2.0).abs() < 0.01, "steps fine/coarse {ratio}");
     let draft = r.result.draft_n / coarse.result.draft_n;
@@ -306,7 +326,7 @@ fn a_pass_may_step_finer_than_its_bed() {
     // Beyond 40 % of the Rayleigh step is refused before anything runs.
     let mut wild = bed().clone();
     wild.spec.pass_time_step_fraction = Some(0.9);
-    let e = run_tool_pass(&wild, "plate", &mesh, 0.06, 5.0, None, &mut quiet)
+    let e = run_tool_pass(&wild, "plate", &mesh, &[], 0.06, 5.0, None, &mut quiet)
         .err()
         .unwrap()
         .to_string();
@@ -328,11 +348,79 @@ fn a_frozen_far_field_holds_the_soil_ahead_until_the_tool_comes() {
         "a pass with a frozen far field must not reuse one without"
     );
     let mut quiet = |_: PassEvent<'_>| {};
-    let on = run_tool_pass(&held, "plate", &mesh, 0.06, 5.0, None, &mut quiet).unwrap();
+    let on = run_tool_pass(&held, "plate", &mesh, &[], 0.06, 5.0, None, &mut quiet).unwrap();
     let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
     assert!(f[0] < 0.5, "awake at the start {}", f[0]);
     assert!(f[f.len() - 1] > f[0] + 0.2, "{f:?}");
     assert!(f.windows(2).all(|w| w[1] >= w[0] - 0.02), "{f:?}");
     let ratio = on.result.draft_n / awake.result.draft_n;
     assert!((ratio - 1.0).abs() < 0.25, "draft held/awake {ratio}");
+}
+
+#[test]
+fn the_draft_splits_over_edge_shank_and_tine_and_sums_to_the_total() {
+    let path = bed_dir().join("small-cbsa.json");
+    std::fs::create_dir_all(bed_dir()).unwrap();
+    std::fs::write(&path, design_search::small_cbsa().to_string()).unwrap();
+    let design = load_design(&path).unwrap();
+    let (mesh, parts) = build_tool(&design).unwrap();
+    assert_eq!(parts.len(), mesh.len());
+    let count = |p: ToolPart| parts.iter().filter(|&&q| q == p).count();
+    // The tine is a triangular prism: 2 faces + 3 quads.
+    assert_eq!(count(ToolPart::Tine), 8);
+    assert!(count(ToolPart::Edge) >= 8 && count(ToolPart::Shank) > count(ToolPart::Edge));
+    // Every edge triangle is a bevel strip: it touches the edge line (y = 0) and lies within
+    // the shank's half thickness.
+    for (t, _) in parts
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| **p == ToolPart::Edge)
+    {
+        let c = mesh.corners(t);
+        assert!(c.iter().any(|v| v.y.abs() < 1e-12), "{c:?}");
+        assert!(c.iter().all(|v| v.y.abs() <= 0.008 + 1e-12), "{c:?}");
+    }
+    let mut quiet = |_: PassEvent<'_>| {};
+    let depth = design.working_depth_m();
+    let out = run_tool_pass(
+        bed(),
+        "small CBSA",
+        &mesh,
+        &parts,
+        depth,
+        5.0,
+        None,
+        &mut quiet,
+    )
+    .unwrap();
+    for s in &out.samples {
+        let p = s.part_force_n.expect("a parametric tool has parts");
+        for k in 0..3 {
+            let sum: f64 = p.iter().map(|f| f[k]).sum();
+            let scale = s.force_n.iter().map(|f| f.abs()).sum::<f64>() + 1e-9;
+            assert!(
+                (sum - s.force_n[k]).abs() <= 1e-9 * scale,
+                "{k}: {sum} vs {}",
+                s.force_n[k]
+            );
+        }
+    }
+    let split = out
+        .result
+        .parts
+        .as_ref()
+        .expect("the result carries the split");
+    let total: f64 = split.iter().map(|p| p.draft_n).sum();
+    assert!(
+        (total - out.result.draft_n).abs() <= 1e-6 * out.result.draft_n.abs(),
+        "{total} vs {}",
+        out.result.draft_n
+    );
+    // The tine leads into undisturbed soil and carries draft; so does the edge.
+    let tine = split.iter().find(|p| p.part == ToolPart::Tine).unwrap();
+    let edge = split.iter().find(|p| p.part == ToolPart::Edge).unwrap();
+    assert!(tine.draft_n > 2.0 * tine.draft_se_n, "{tine:?}");
+    assert!(edge.draft_n > 0.0, "{edge:?}");
+    // A plate has no parts: no split.
+    assert!(pass(&plate(0.1, 0.06), 0.06, 5.0).result.parts.is_none());
 }

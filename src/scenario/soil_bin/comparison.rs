@@ -12,6 +12,7 @@
 
 use super::paired::{PairedDifference, paired_differences};
 use super::tool_pass::{ForceSample, TillResult};
+use crate::design::ToolPart;
 use crate::error::{Error, Result};
 use crate::io::plot::{Series, grouped_bars_with_errors, line_chart};
 use crate::stats::{
@@ -468,6 +469,7 @@ pub fn write_comparison(
     write_paired_csv(&dir.join("paired.csv"), &paired)?;
     md.push_str(&trend_section(cases, series));
     md.push_str(&paired_section(&paired));
+    md.push_str(&parts_section(cases));
     md.push_str(&replication_section(&speeds, &cells, reference, &paired));
     std::fs::write(dir.join("comparison.md"), md).map_err(|e| Error::io(dir, e))?;
 
@@ -611,6 +613,43 @@ fn replication_section(
         );
     }
     md
+}
+
+/// Where on the tool the draft acts: each pass's steady-window draft on the edge, the rest of
+/// the shank and the tine (passes without the split are left out; empty when none has it).
+fn parts_section(cases: &[TillResult]) -> String {
+    let mut rows = String::new();
+    for c in cases {
+        let Some(parts) = &c.parts else { continue };
+        let cells: String = parts
+            .iter()
+            .map(|p| {
+                format!(
+                    " {:.0} ± {:.0} ({:.0} %) |",
+                    p.draft_n,
+                    p.draft_se_n,
+                    100.0 * p.draft_n / c.draft_n
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            rows,
+            "| {} | {} | {:.0} |{cells}",
+            c.design, c.speed_kmh, c.draft_n
+        );
+    }
+    if rows.is_empty() {
+        return rows;
+    }
+    let names: String = ToolPart::ALL
+        .iter()
+        .map(|p| format!(" {} (N, share) |", p.name()))
+        .collect();
+    format!(
+        "\n## Draft by tool part\n\nSteady-window draft on the shank's leading edge (bevel strips), \
+         the rest of the shank and the tine, each ± its batch-means SE; the parts sum to the \
+         draft.\n\n| design | speed (km/h) | draft (N) |{names}\n|---|---|---|---|---|---|\n{rows}"
+    )
 }
 
 /// Whether each pass's draft is still rising through its steady window: the least-squares

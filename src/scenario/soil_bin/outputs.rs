@@ -4,6 +4,7 @@ use super::bed::layer_of;
 use super::cross_section::{cross_section_png, marker_top_view};
 use super::tool_pass::{ForceSample, PassKey, TillOutcome, TillResult, markers};
 use crate::dem::simulation::Simulation;
+use crate::design::ToolPart;
 use crate::error::{Error, Result};
 use crate::io::plot::{Series, heatmap, line_chart};
 use crate::io::vtk::{DataArray, PvdSeries, write_mesh_vtp, write_points_vtp};
@@ -78,16 +79,31 @@ const FORCE_COLUMNS: [&str; 10] = [
 /// A column older files lack (read as 1: every particle awake).
 const OPTIONAL_COLUMN: &str = "awake_fraction";
 
-/// Writes the force records as `forces.csv` ([`FORCE_COLUMNS`], 7 significant digits).
+/// Columns of one tool part's force, written after [`FORCE_COLUMNS`] where the records have
+/// a part split (`edge_fx_n`, `edge_fy_n`, `edge_fz_n`, `shank_…`, `tine_…`).
+fn part_columns() -> Vec<String> {
+    ToolPart::ALL
+        .iter()
+        .flat_map(|p| ["fx_n", "fy_n", "fz_n"].map(|c| format!("{}_{c}", p.name())))
+        .collect()
+}
+
+/// Writes the force records as `forces.csv` ([`FORCE_COLUMNS`], then the parts' forces where
+/// the records have them; 7 significant digits).
 pub fn write_forces_csv(path: &Path, samples: &[ForceSample]) -> Result<()> {
     let csv_err = |e: csv::Error| Error::Input {
         file: path.display().to_string(),
         message: e.to_string(),
     };
+    let split = !samples.is_empty() && samples.iter().all(|s| s.part_force_n.is_some());
     let mut w = csv::Writer::from_path(path).map_err(csv_err)?;
-    w.write_record(FORCE_COLUMNS).map_err(csv_err)?;
+    let mut header: Vec<String> = FORCE_COLUMNS.iter().map(|c| c.to_string()).collect();
+    if split {
+        header.extend(part_columns());
+    }
+    w.write_record(&header).map_err(csv_err)?;
     for s in samples {
-        let row = [
+        let mut row = vec![
             s.t_s,
             s.force_n[0],
             s.force_n[1],
@@ -99,13 +115,17 @@ pub fn write_forces_csv(path: &Path, samples: &[ForceSample]) -> Result<()> {
             s.tool_x_m,
             s.awake_fraction,
         ];
+        if let (true, Some(p)) = (split, s.part_force_n) {
+            row.extend(p.iter().flatten());
+        }
         w.write_record(row.iter().map(|v| format!("{v:.6e}")))
             .map_err(csv_err)?;
     }
     w.flush().map_err(|e| Error::io(path, e))
 }
 
-/// Reads the force records back from a `forces.csv` (columns found by name).
+/// Reads the force records back from a `forces.csv` (columns found by name; the awake
+/// fraction and the parts' forces are optional).
 pub fn read_forces_csv(path: &Path) -> Result<Vec<ForceSample>> {
     let parse = |message: String| Error::Parse {
         file: path.display().to_string(),
@@ -128,15 +148,30 @@ pub fn read_forces_csv(path: &Path) -> Result<Vec<ForceSample>> {
         .map(|c| column(c))
         .collect::<Result<_>>()?;
     let awake_column = header.iter().position(|h| h == OPTIONAL_COLUMN);
+    let part_index: Option<Vec<usize>> = part_columns()
+        .iter()
+        .map(|c| header.iter().position(|h| h == c))
+        .collect();
     let mut samples = Vec::new();
     for (line, record) in r.records().enumerate() {
         let record = record.map_err(|e| parse(e.to_string()))?;
-        let value = |k: usize| -> Result<f64> {
-            let field = record.get(index[k]).unwrap_or("");
+        let field = |k: usize| -> Result<f64> {
+            let field = record.get(k).unwrap_or("");
             field
                 .trim()
                 .parse()
                 .map_err(|_| parse(format!("row {}: `{field}` is not a number", line + 1)))
+        };
+        let value = |k: usize| field(index[k]);
+        let part_force_n = match &part_index {
+            Some(ix) => {
+                let mut p = [[0.0; 3]; 3];
+                for (j, &k) in ix.iter().enumerate() {
+                    p[j / 3][j % 3] = field(k)?;
+                }
+                Some(p)
+            }
+            None => None,
         };
         samples.push(ForceSample {
             t_s: value(0)?,
@@ -149,6 +184,7 @@ pub fn read_forces_csv(path: &Path) -> Result<Vec<ForceSample>> {
                 })?,
                 None => 1.0,
             },
+            part_force_n,
         });
     }
     Ok(samples)
@@ -378,6 +414,37 @@ mod tests {
                 assert!((a.force_n[k] - b.force_n[k]).abs() <= 1e-6 * a.force_n[k].abs());
             }
         }
+        // Records with the force split by tool part carry it through the file.
+        let split: Vec<ForceSample> = samples
+            .iter()
+            .map(|s| ForceSample {
+                part_force_n: Some([
+                    [-1.5, 0.25, 3.0],
+                    [-20.0, 1.0, 0.5],
+                    [s.force_n[0], 0.0, -7.0],
+                ]),
+                ..*s
+            })
+            .collect();
+        write_forces_csv(&dir.join("split.csv"), &split).unwrap();
+        let back = read_forces_csv(&dir.join("split.csv")).unwrap();
+        let header = std::fs::read_to_string(dir.join("split.csv")).unwrap();
+        assert!(
+            header
+                .lines()
+                .next()
+                .unwrap()
+                .ends_with(",tine_fx_n,tine_fy_n,tine_fz_n")
+        );
+        for (a, b) in split.iter().zip(&back) {
+            let (pa, pb) = (a.part_force_n.unwrap(), b.part_force_n.unwrap());
+            for (ra, rb) in pa.iter().zip(&pb) {
+                for k in 0..3 {
+                    assert!((ra[k] - rb[k]).abs() <= 1e-6 * ra[k].abs(), "{pa:?} {pb:?}");
+                }
+            }
+        }
+        assert!(back_without_split(&dir, &samples));
         // A file written before the awake fraction existed: every particle was awake.
         std::fs::write(
             dir.join("old.csv"),
@@ -390,6 +457,15 @@ mod tests {
         std::fs::write(dir.join("bad.csv"), "t_s,fx_n\n0.1,2\n").unwrap();
         let err = read_forces_csv(&dir.join("bad.csv")).unwrap_err();
         assert!(err.to_string().contains("no column `fy_n`"), "{err}");
+    }
+
+    /// Records without a split read back without one (no part columns are written).
+    fn back_without_split(dir: &Path, samples: &[ForceSample]) -> bool {
+        let text = std::fs::read_to_string(dir.join("forces.csv")).unwrap();
+        let back = read_forces_csv(&dir.join("forces.csv")).unwrap();
+        !text.contains("tine_fx_n")
+            && back.iter().all(|s| s.part_force_n.is_none())
+            && back.len() == samples.len()
     }
 
     #[test]

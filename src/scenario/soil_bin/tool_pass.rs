@@ -10,6 +10,7 @@ use crate::dem::checkpoint;
 use crate::dem::mesh::{TriMesh, Vec3};
 use crate::dem::simulation::Simulation;
 use crate::dem::surface::{Motion, MovingMesh};
+use crate::design::ToolPart;
 use crate::error::{Error, Result};
 use crate::observe::Observer;
 use crate::stats::batch_means;
@@ -32,6 +33,58 @@ pub struct ForceSample {
     pub tool_x_m: f64,
     /// Mean fraction of the particles awake (1 without sleeping particles).
     pub awake_fraction: f64,
+    /// Mean force on each part of the tool ([`ToolPart::ALL`] order), N; none for a tool
+    /// without parts (an STL design, a plate).
+    #[serde(default)]
+    pub part_force_n: Option<[[f64; 3]; 3]>,
+}
+
+/// The steady-window force on one part of the tool.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PartForce {
+    /// Which part.
+    pub part: ToolPart,
+    /// Mean draft on it over the steady window, N.
+    pub draft_n: f64,
+    /// Batch-means standard error of `draft_n`, N.
+    pub draft_se_n: f64,
+    /// Mean vertical force on it, N (positive = up).
+    pub vertical_n: f64,
+    /// Batch-means standard error of `vertical_n`, N.
+    pub vertical_se_n: f64,
+}
+
+impl PartForce {
+    /// The window means of each part from the records `window` (none where they have no
+    /// part split).
+    pub fn from_records(window: &[ForceSample]) -> Result<Option<Vec<PartForce>>> {
+        if window.is_empty() || window.iter().any(|s| s.part_force_n.is_none()) {
+            return Ok(None);
+        }
+        let series = |k: usize, c: usize| -> Vec<f64> {
+            window
+                .iter()
+                .map(|s| s.part_force_n.map_or(0.0, |p| p[k][c]))
+                .collect()
+        };
+        ToolPart::ALL
+            .iter()
+            .map(|&part| {
+                let k = part.index();
+                let draft: Vec<f64> = series(k, 0).iter().map(|f| -f).collect();
+                let d = batch_means(&draft)?;
+                let v = batch_means(&series(k, 2))?;
+                Ok(PartForce {
+                    part,
+                    draft_n: d.mean,
+                    draft_se_n: d.se,
+                    vertical_n: v.mean,
+                    vertical_se_n: v.se,
+                })
+            })
+            .collect::<Result<Vec<_>>>()
+            .map(Some)
+    }
 }
 
 /// What a tool pass measured.
@@ -97,6 +150,10 @@ pub struct TillResult {
     /// [`pass_inputs`] of the pass (empty in results written before it existed).
     #[serde(default)]
     pub inputs: PassKey,
+    /// The steady-window force on each part of the tool (edge, shank, tine); none for a tool
+    /// without parts and in results written before the split existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parts: Option<Vec<PartForce>>,
 }
 
 impl TillResult {
@@ -332,17 +389,30 @@ fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<K
     })
 }
 
-/// Runs (or resumes) a tool pass. `resume` is where the pass checkpoints; `None` disables it.
+/// Runs (or resumes) a tool pass. `parts` labels each triangle of `mesh` with its tool part
+/// (empty: no split). `resume` is where the pass checkpoints; `None` disables it.
 /// `observer` receives a [`PassEvent`] after every save interval.
+#[allow(clippy::too_many_arguments)]
 pub fn run_tool_pass(
     bed: &Bed,
     design_name: &str,
     mesh: &TriMesh,
+    parts: &[ToolPart],
     working_depth_m: f64,
     speed_kmh: f64,
     resume: Option<&Path>,
     mut observer: impl for<'s> Observer<PassEvent<'s>>,
 ) -> Result<TillOutcome> {
+    if !parts.is_empty() && parts.len() != mesh.len() {
+        return Err(Error::Input {
+            file: format!("tool {design_name}"),
+            message: format!(
+                "{} part labels for {} triangles; label every triangle or none",
+                parts.len(),
+                mesh.len()
+            ),
+        });
+    }
     let k = kinematics(bed, mesh, working_depth_m, speed_kmh)?;
     let inputs = pass_inputs(bed, design_name, mesh, working_depth_m, speed_kmh);
     let case = format!(
@@ -410,6 +480,7 @@ pub fn run_tool_pass(
         let mut f = Vec3::zeros();
         let mut tq = Vec3::zeros();
         let mut awake = 0.0;
+        let mut part_f = [Vec3::zeros(); 3];
         let t0 = state.sim.time();
         let in_cloud = t0 <= mid && mid < t0 + steps_per_sample as f64 * dt;
         if let Some(w) = &bed.spec.active_window {
@@ -433,6 +504,9 @@ pub fn run_tool_pass(
             f += m.force;
             tq += m.torque;
             awake += 1.0 - state.sim.asleep_count() as f64 / state.sim.particles().len() as f64;
+            for (t, part) in m.triangle_force.iter().zip(parts) {
+                part_f[part.index()] += t;
+            }
             if in_cloud {
                 for (c, t) in state.cloud.iter_mut().zip(&m.triangle_force) {
                     *c += t;
@@ -448,6 +522,7 @@ pub fn run_tool_pass(
             torque_nm: (tq / n).into(),
             tool_x_m: m.torque_reference.x,
             awake_fraction: awake / n,
+            part_force_n: (!parts.is_empty()).then(|| part_f.map(|p| (p / n).into())),
         };
         state.samples.push(sample);
         observer.observe(PassEvent::Sample {
@@ -490,12 +565,14 @@ pub fn run_tool_pass(
         .map(|s| s.force_n[1])
         .sum::<f64>()
         / nw;
+    let window_records = &state.samples[window.first_index..window.end_index];
     let vertical_se = batch_means(
-        &state.samples[window.first_index..window.end_index]
+        &window_records
             .iter()
             .map(|s| s.force_n[2])
             .collect::<Vec<f64>>(),
     )?;
+    let part_forces = PartForce::from_records(window_records)?;
 
     // Disturbance on slabs the tool has fully passed, clear of the entry.
     let sim = state.sim;
@@ -579,6 +656,7 @@ pub fn run_tool_pass(
         sim_time_s: sim.time(),
         wall_s,
         inputs,
+        parts: part_forces,
     };
     Ok(TillOutcome {
         result,
@@ -637,6 +715,7 @@ pub(crate) mod tests {
             sim_time_s: 1.0,
             wall_s: 30.0,
             inputs: PassKey("0123456789abcdef".into()),
+            parts: None,
         }
     }
 
@@ -656,6 +735,7 @@ pub(crate) mod tests {
                     torque_nm: [0.0, 50.0, 0.0],
                     tool_x_m: i as f64 * 0.01,
                     awake_fraction: 1.0,
+                    part_force_n: None,
                 }
             })
             .collect()

@@ -2,7 +2,7 @@
 
 use super::{DesignSearch, EvaluatedDesign, SearchEvent, SearchObserver};
 use crate::dem::mesh::Vec3;
-use crate::design::{Design, DesignVariable, build_mesh};
+use crate::design::{Design, DesignVariable, build_tool};
 use crate::error::{Error, Result};
 use crate::scenario::soil_bin::bed::Bed;
 use crate::scenario::soil_bin::tool_pass::{PassEvent, run_tool_pass};
@@ -321,7 +321,7 @@ impl<'a> Evaluator<'a> {
             cached: !fresh,
         });
         if fresh {
-            let mut mesh = build_mesh(&case.design)?;
+            let (mut mesh, parts) = build_tool(&case.design)?;
             mesh.translate(&Vec3::new(0.0, case.lateral_offset_m, 0.0));
             let depth = case.design.working_depth_m();
             for speed in missing {
@@ -337,6 +337,7 @@ impl<'a> Evaluator<'a> {
                     self.bed,
                     &case.key,
                     &mesh,
+                    &parts,
                     depth,
                     speed,
                     Some(&resume),
