@@ -25,7 +25,7 @@ mod case;
 mod evaluate;
 mod outputs;
 
-use super::surrogate::{InitialDesign, Role, StopReason, SurrogateConfig, minimise};
+use super::surrogate::{BatchMethod, InitialDesign, Role, StopReason, SurrogateConfig, minimise};
 use crate::design::{Design, DesignVariable, load_design};
 use crate::error::{Error, Result};
 use crate::experiment::Executor;
@@ -121,6 +121,11 @@ pub struct SearchFile {
     pub initial_design: InitialDesignSpec,
     /// Candidates per iteration after the initial design.
     pub batch_size: usize,
+    /// How a batch's candidates after the surrogate optimum are chosen: `exploration` (seeded
+    /// points around it, the default) or `constant_liar` (further minimisers of the surrogate,
+    /// each refitted with the batch's earlier points as the worst value seen).
+    #[serde(default)]
+    pub batch_method: BatchMethod,
     /// Seed of the initial design and of the exploration points.
     pub seed: u64,
     /// Penalties on d and q (default none).
@@ -541,6 +546,7 @@ impl DesignSearch {
             }
         };
         c.batch_size = f.batch_size;
+        c.batch_method = f.batch_method;
         c.seed = f.seed;
         c.min_radius = f.min_radius;
         c.stall_iterations = f.stall_iterations;

@@ -7,7 +7,12 @@
 //! 2. fit a full quadratic to the evaluations nearest the centre, choosing how many by
 //!    leave-one-out cross-validation (wide fits average noise, local fits follow curvature);
 //! 3. minimise it over the trust box (bounds ∩ centre ± radius) with multistart Nelder–Mead
-//!    (argmin) and evaluate that point plus `batch_size − 1` seeded exploration points around it;
+//!    (argmin) and evaluate that point plus `batch_size − 1` more: seeded exploration points
+//!    around it ([`BatchMethod::Exploration`]), or the minimisers of the surrogate refitted with
+//!    the batch's earlier points as if they had returned the worst value seen so far
+//!    ([`BatchMethod::ConstantLiar`], the "constant liar" of Ginsbourger et al. at its pessimistic
+//!    level: each lie lifts the fit where a point is pending and so sends the next one elsewhere
+//!    in the trust box);
 //! 4. ratio test: the reduction observed at the new point against the reduction the fit
 //!    promised, with the centre's value taken from the refit (not from its own observation, whose
 //!    luck got it chosen). Accept the step if the ratio is ≥ 0.1 (widen the radius if ≥ 0.75 and
@@ -48,6 +53,9 @@ const FIT_GROWTH_NUM: usize = 3;
 const FIT_GROWTH_DEN: usize = 2;
 /// Exploration points spread over ± this many trust radii around the surrogate optimum.
 const SPREAD: f64 = 1.0;
+/// A constant-liar point closer than this many trust radii (max-norm) to an earlier point of
+/// its batch is replaced by an exploration point.
+const LIAR_MIN_SEPARATION: f64 = 0.1;
 
 /// An expensive objective evaluated a batch at a time.
 pub trait BatchObjective {
@@ -76,6 +84,19 @@ pub enum InitialDesign {
     },
 }
 
+/// How a batch is filled after its first point, the surrogate's minimiser.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BatchMethod {
+    /// `batch_size − 1` seeded Latin-hypercube points within a trust radius of the minimiser.
+    #[default]
+    Exploration,
+    /// Constant liar (pessimistic): each further point minimises the surrogate refitted with
+    /// the batch's earlier points taken at the largest value observed; a point that lands on an
+    /// earlier one of the batch is replaced by an exploration point.
+    ConstantLiar,
+}
+
 /// Settings of a surrogate search.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SurrogateConfig {
@@ -88,8 +109,10 @@ pub struct SurrogateConfig {
     /// Initial design.
     pub initial: InitialDesign,
     /// Points per batch after the initial design: the surrogate optimum plus
-    /// `batch_size − 1` exploration points around it.
+    /// `batch_size − 1` more, chosen by `batch_method`.
     pub batch_size: usize,
+    /// How the rest of a batch is chosen.
+    pub batch_method: BatchMethod,
     /// Seed of the initial design and of the exploration points.
     pub seed: u64,
     /// Smallest trust radius, coded units (the box is −1 … +1): about the smallest region over
@@ -118,6 +141,7 @@ impl SurrogateConfig {
                 runs: (3 * p).div_ceil(2),
             },
             batch_size: 4,
+            batch_method: BatchMethod::Exploration,
             seed: 0,
             min_radius: 0.1,
             step_tolerance: 0.005,
@@ -136,6 +160,9 @@ pub enum Role {
     SurrogateOptimum,
     /// A point spread around the surrogate optimum to keep the local fit well posed.
     Exploration,
+    /// A minimiser of the surrogate refitted with the batch's earlier points as lies
+    /// ([`BatchMethod::ConstantLiar`]).
+    LiarOptimum,
 }
 
 /// One evaluation of the objective.
@@ -302,19 +329,30 @@ impl<O: BatchObjective> Search<'_, O> {
     /// (e_i/(1 − h_ii))² on the points nearest the centre, and the best is kept. A smooth, noisy
     /// objective so gets a wide fit that averages the noise; a strongly curved one a local fit.
     fn local_fit(&self, centre: &[f64]) -> Result<Fit> {
+        self.local_fit_with(centre, &[])
+    }
+
+    /// [`Search::local_fit`] with `lies` (coded points and made-up values) added to the
+    /// evaluations, after them in the order of ties.
+    fn local_fit_with(&self, centre: &[f64], lies: &[(Vec<f64>, f64)]) -> Result<Fit> {
         let k = centre.len();
         let p = (k + 1) * (k + 2) / 2;
-        let mut by_distance: Vec<(f64, usize)> = self
+        let points: Vec<(Vec<f64>, f64)> = self
             .history
             .iter()
-            .map(|e| {
-                let u = self.bounds.to_coded(&e.x);
+            .map(|e| (self.bounds.to_coded(&e.x), e.value))
+            .chain(lies.iter().cloned())
+            .collect();
+        let mut by_distance: Vec<(f64, usize)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, (u, _))| {
                 (
                     u.iter()
                         .zip(centre)
                         .map(|(a, b)| (a - b).abs())
                         .fold(0.0, f64::max),
-                    e.index,
+                    i,
                 )
             })
             .collect();
@@ -327,11 +365,8 @@ impl<O: BatchObjective> Search<'_, O> {
         let mut n = n_min;
         loop {
             let chosen = &by_distance[..n];
-            let x: Vec<Vec<f64>> = chosen
-                .iter()
-                .map(|(_, i)| self.bounds.to_coded(&self.history[*i].x))
-                .collect();
-            let y: Vec<f64> = chosen.iter().map(|(_, i)| self.history[*i].value).collect();
+            let x: Vec<Vec<f64>> = chosen.iter().map(|(_, i)| points[*i].0.clone()).collect();
+            let y: Vec<f64> = chosen.iter().map(|(_, i)| points[*i].1).collect();
             match fit(&terms, &x, &y) {
                 Ok(f) => {
                     // Rows are sorted by distance, so the first n_min are the points nearest the centre.
@@ -525,15 +560,47 @@ pub fn minimise<O: BatchObjective>(
         let mut batch = vec![(candidate.clone(), Role::SurrogateOptimum)];
         if config.batch_size > 1 {
             let seed = config.seed ^ (iteration as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            let spread = latin_hypercube(config.batch_size - 1, k, seed)?;
-            batch.extend(spread.into_iter().map(|s| {
-                let u = s
-                    .iter()
-                    .zip(&candidate)
-                    .map(|(d, c)| (c + SPREAD * radius * d).clamp(-1.0, 1.0))
-                    .collect();
-                (u, Role::Exploration)
-            }));
+            let spread: Vec<Vec<f64>> = latin_hypercube(config.batch_size - 1, k, seed)?
+                .into_iter()
+                .map(|s| {
+                    s.iter()
+                        .zip(&candidate)
+                        .map(|(d, c)| (c + SPREAD * radius * d).clamp(-1.0, 1.0))
+                        .collect()
+                })
+                .collect();
+            match config.batch_method {
+                BatchMethod::Exploration => {
+                    batch.extend(spread.into_iter().map(|u| (u, Role::Exploration)));
+                }
+                BatchMethod::ConstantLiar => {
+                    let lie = search
+                        .history
+                        .iter()
+                        .map(|e| e.value)
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    let mut lies = vec![(candidate.clone(), lie)];
+                    for fallback in spread {
+                        let fit = search.local_fit_with(&centre, &lies)?;
+                        let (next, _) = search.surrogate_minimum(&fit, &centre, radius)?;
+                        // A lie too weak to move the minimiser: explore instead of repeating.
+                        let repeats = batch.iter().any(|(u, _)| {
+                            u.iter()
+                                .zip(&next)
+                                .map(|(a, b)| (a - b).abs())
+                                .fold(0.0, f64::max)
+                                < LIAR_MIN_SEPARATION * radius
+                        });
+                        let (u, role) = if repeats {
+                            (fallback, Role::Exploration)
+                        } else {
+                            (next, Role::LiarOptimum)
+                        };
+                        lies.push((u.clone(), lie));
+                        batch.push((u, role));
+                    }
+                }
+            }
         }
         let added = search.evaluate(&batch, iteration)?;
         // Trust-region ratio test: the reduction observed at the surrogate optimum against the
@@ -727,6 +794,83 @@ mod tests {
             assert_eq!(resumed.new_evaluations, 40 - cut);
             assert_eq!(calls, 40 - cut);
         }
+    }
+
+    /// The constant-liar batch: its extra points are surrogate minimisers, not random spread,
+    /// so the search spends its batches nearer the optimum; it still finds it and resumes to
+    /// the same trajectory.
+    #[test]
+    fn constant_liar_batches_exploit_and_still_find_the_bowl_minimum() {
+        let liar_config = |budget| SurrogateConfig {
+            batch_method: BatchMethod::ConstantLiar,
+            ..bowl_config(budget)
+        };
+        let liar = minimise(&liar_config(40), &mut batch_of(bowl), &[]).unwrap();
+        let spread = minimise(&bowl_config(40), &mut batch_of(bowl), &[]).unwrap();
+        let truth = [2.5, 15.0, 1.05];
+        let half = [3.0, 8.5, 0.2];
+        for i in 0..3 {
+            let coded_error = (liar.surrogate_optimum[i] - truth[i]).abs() / half[i];
+            assert!(
+                coded_error < 0.05,
+                "variable {i}: {:?}",
+                liar.surrogate_optimum
+            );
+        }
+        let roles = |r: &SurrogateResult, role| r.history.iter().filter(|e| e.role == role).count();
+        assert!(
+            roles(&liar, Role::LiarOptimum) > roles(&liar, Role::Exploration),
+            "{:?}",
+            liar.history
+        );
+        assert_eq!(roles(&spread, Role::LiarOptimum), 0);
+        // Mean value of the evaluations after the initial design: lower with the liar's batch.
+        let later = |r: &SurrogateResult| {
+            let v: Vec<f64> = r
+                .history
+                .iter()
+                .filter(|e| e.role != Role::Initial)
+                .map(|e| e.value)
+                .collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        assert!(
+            later(&liar) < later(&spread),
+            "{} vs {}",
+            later(&liar),
+            later(&spread)
+        );
+        // Points of one batch stay apart.
+        for it in 1..=liar.iterations {
+            let batch: Vec<Vec<f64>> = liar
+                .history
+                .iter()
+                .filter(|e| e.iteration == it)
+                .map(|e| liar_coded(&e.x))
+                .collect();
+            for (a, u) in batch.iter().enumerate() {
+                for v in &batch[a + 1..] {
+                    let d = u
+                        .iter()
+                        .zip(v)
+                        .map(|(p, q)| (p - q).abs())
+                        .fold(0.0, f64::max);
+                    assert!(d > 1e-3, "iteration {it}: {u:?} {v:?}");
+                }
+            }
+        }
+        let resumed = minimise(&liar_config(40), &mut batch_of(bowl), &liar.history[..21]).unwrap();
+        assert_eq!(resumed.history, liar.history);
+        assert_eq!(resumed.new_evaluations, 19);
+    }
+
+    /// A point of the bowl's box in coded units.
+    fn liar_coded(x: &[f64]) -> Vec<f64> {
+        let (lo, hi) = ([0.0, 8.0, 0.8], [6.0, 25.0, 1.2]);
+        x.iter()
+            .zip(lo.iter().zip(hi))
+            .map(|(v, (l, h))| 2.0 * (v - l) / (h - l) - 1.0)
+            .collect()
     }
 
     #[test]

@@ -19,7 +19,7 @@ fn scratch() -> PathBuf {
 }
 
 /// CBSA scaled down to fit the tiny bin at 100 mm depth.
-fn small_cbsa() -> Value {
+pub(crate) fn small_cbsa() -> Value {
     let text = std::fs::read_to_string(root().join("designs/cbsa.json")).unwrap();
     let mut d: Value = serde_json::from_str(&text).unwrap();
     d["name"] = json!("small CBSA");
@@ -202,6 +202,17 @@ fn bad_search_files_are_refused_naming_the_field() {
     });
     assert_eq!(f, field("baselines.CSS"));
     assert!(e.contains("350 mm"), "{e}");
+    // An unknown batch method is a parse error that lists the methods.
+    let (_, e) = err("batch", |s| s["batch_method"] = json!("random"));
+    assert!(e.contains("`random`") && e.contains("constant_liar"), "{e}");
+    let liar = DesignSearch::load(&write_search("liar", 7, |s| {
+        s["batch_method"] = json!("constant_liar")
+    }))
+    .unwrap();
+    assert_eq!(
+        liar.surrogate_config().batch_method,
+        subsoil::search::surrogate::BatchMethod::ConstantLiar
+    );
     let (f, e) = err("preset", |s| s["preset"] = json!("huge"));
     assert_eq!(f, field("preset"));
     assert!(e.contains("quick"), "{e}");
