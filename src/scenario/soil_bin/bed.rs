@@ -108,7 +108,10 @@ pub fn prepared_bed(
             Ok(mut bed)
                 if bed.spec.preset.same_bed(&spec.preset) && bed.model == bed_model(spec)? =>
             {
-                // The pass settings are not stored with a bed: the bin file's hold.
+                // The pass settings are not stored with a bed: the bin file's hold. A preset
+                // that only changes the pass may use another's bed (a link to its file):
+                // results then carry the preset asked for, not the bed's.
+                bed.spec.name = spec.name.clone();
                 bed.spec.sleep = spec.sleep;
                 bed.spec.pass_time_step_fraction = spec.pass_time_step_fraction;
                 bed.spec.active_window = spec.active_window;
