@@ -215,49 +215,22 @@ fn flat_plate_draft_rises_with_immersed_area() {
 
 #[test]
 fn bad_input_gives_clear_errors() {
-    let mut quiet = |_: PassEvent<'_>| {};
-    let e = run_tool_pass(
-        bed(),
-        "plate",
-        &plate(0.1, 0.1),
-        &[],
-        0.1,
-        0.0,
-        None,
-        &mut quiet,
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    let error = |mesh: &TriMesh, parts: &[ToolPart], depth: f64, speed: f64| {
+        let mut quiet = |_: PassEvent<'_>| {};
+        run_tool_pass(bed(), "plate", mesh, parts, depth, speed, None, &mut quiet)
+            .err()
+            .unwrap()
+            .to_string()
+    };
+    let e = error(&plate(0.1, 0.1), &[], 0.1, 0.0);
     assert!(e.contains("speed_kmh"), "{e}");
-    let e = run_tool_pass(
-        bed(),
-        "plate",
-        &plate(0.1, 0.35),
-        &[],
-        0.35,
-        5.0,
-        None,
-        &mut quiet,
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    let e = error(&plate(0.1, 0.35), &[], 0.35, 5.0);
     assert!(e.contains("deeper than"), "{e}");
-    let e = run_tool_pass(
-        bed(),
-        "plate",
-        &plate(0.5, 0.1),
-        &[],
-        0.1,
-        5.0,
-        None,
-        &mut quiet,
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    let e = error(&plate(0.5, 0.1), &[], 0.1, 5.0);
     assert!(e.contains("wide"), "{e}");
+    // Part labels must cover every triangle of the tool (a cuboid has 12).
+    let e = error(&plate(0.1, 0.1), &[ToolPart::Tine; 5], 0.1, 5.0);
+    assert!(e.contains("5 part labels for 12 triangles"), "{e}");
     let e = Bed::load(Path::new("/nonexistent/quick-1.bed"))
         .err()
         .unwrap()
