@@ -357,6 +357,23 @@ mod tests {
     }
 
     #[test]
+    fn every_shipped_bin_preset_loads_and_validates() {
+        // The bin files are data that only long runs read: a slip in one must fail here.
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        for file in ["calibration/soil_bin.json", "calibration/soil_bin_sensitivity.json"] {
+            let text = std::fs::read_to_string(root.join(file)).unwrap();
+            let parsed: BinFile = serde_json::from_str(&text).unwrap();
+            assert!(parsed.presets.len() >= 3, "{file}");
+            for name in parsed.presets.keys() {
+                let spec = BinSpec::load(&root.join(file), name)
+                    .unwrap_or_else(|e| panic!("{file} preset {name}: {e}"));
+                assert_eq!(&spec.name, name);
+                assert!(spec.soil_model_path.exists(), "{file} preset {name}");
+            }
+        }
+    }
+
+    #[test]
     fn sleep_is_a_pass_setting_beside_the_bed_values() {
         let plain = load(&file_with("")).unwrap();
         assert_eq!(plain.sleep, None);
