@@ -11,6 +11,8 @@
 //!   ≥ 2 passes (Tukey's HSD as for the draft).
 
 use super::paired::{PairedDifference, paired_differences};
+#[cfg(test)]
+use super::tool_pass::PartForce;
 use super::tool_pass::{ForceSample, TillResult};
 use crate::design::ToolPart;
 use crate::error::{Error, Result};
@@ -849,6 +851,7 @@ fn anova_section(designs: &[String], cells: &[Vec<Option<Cell>>]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scenario::soil_bin::tool_pass::PartForce;
     use crate::scenario::soil_bin::tool_pass::tests::example;
     use std::path::PathBuf;
 
@@ -1061,6 +1064,42 @@ mod tests {
         assert!(
             md.contains("Not formed: not every design was run at every speed."),
             "{md}"
+        );
+    }
+
+    #[test]
+    fn the_draft_by_tool_part_is_tabled_where_the_passes_have_it() {
+        let dir = temp_dir("parts");
+        let mut cases = nine([[1000.0; 3], [900.0; 3], [950.0; 3]], 10.0);
+        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+        assert!(
+            !md.contains("Draft by tool part"),
+            "no pass has a split: no section"
+        );
+        let part = |part, draft_n| PartForce {
+            part,
+            draft_n,
+            draft_se_n: 5.0,
+            vertical_n: 0.0,
+            vertical_se_n: 1.0,
+        };
+        cases[1].parts = Some(vec![
+            part(ToolPart::Edge, 620.0),
+            part(ToolPart::Shank, 10.0),
+            part(ToolPart::Tine, 370.0),
+        ]);
+        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+        let section = &md[md.find("## Draft by tool part").expect("the section")..];
+        let row = line(section, "| CSS | 5 |");
+        assert_eq!(
+            row,
+            "| CSS | 5 | 1000 | 620 ± 5 (62 %) | 10 ± 5 (1 %) | 370 ± 5 (37 %) |"
+        );
+        assert!(
+            !section.contains("| CSS | 3 |"),
+            "a pass without the split is left out"
         );
     }
 }
