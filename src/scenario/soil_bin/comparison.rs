@@ -11,8 +11,6 @@
 //!   ≥ 2 passes (Tukey's HSD as for the draft).
 
 use super::paired::{PairedDifference, paired_differences};
-#[cfg(test)]
-use super::tool_pass::PartForce;
 use super::tool_pass::{ForceSample, TillResult};
 use crate::design::ToolPart;
 use crate::error::{Error, Result};
