@@ -360,7 +360,10 @@ mod tests {
     fn every_shipped_bin_preset_loads_and_validates() {
         // The bin files are data that only long runs read: a slip in one must fail here.
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        for file in ["calibration/soil_bin.json", "calibration/soil_bin_sensitivity.json"] {
+        for file in [
+            "calibration/soil_bin.json",
+            "calibration/soil_bin_sensitivity.json",
+        ] {
             let text = std::fs::read_to_string(root.join(file)).unwrap();
             let parsed: BinFile = serde_json::from_str(&text).unwrap();
             assert!(parsed.presets.len() >= 3, "{file}");
