@@ -386,9 +386,9 @@ pub fn build_tool(design: &Design) -> Result<(TriMesh, Vec<ToolPart>)> {
             let d = p.dims();
             let (mut mesh, mut parts) =
                 shell::shank_shell(&lay.profile, &lay.grooves, &d, p.groove_dims(), &lbl)?;
-            let tine = tine::tine_shell(&d);
-            parts.extend(std::iter::repeat_n(ToolPart::Tine, tine.len()));
+            let (tine, tine_parts) = tine::tine_shell(&d);
             mesh.append(&tine);
+            parts.extend(tine_parts);
             Ok((mesh, parts))
         }
     }

@@ -20,8 +20,9 @@ pub(crate) fn plate_normal(d: &Dims) -> Vec3 {
     Vec3::new(d.lift.sin(), 0.0, d.lift.cos())
 }
 
-/// The tine as a closed, outward-oriented prism (every triangle [`ToolPart::Tine`]).
-pub(crate) fn tine_shell(d: &Dims) -> TriMesh {
+/// The tine as a closed, outward-oriented prism, and its triangles' part (all
+/// [`ToolPart::Tine`]).
+pub(crate) fn tine_shell(d: &Dims) -> (TriMesh, Vec<ToolPart>) {
     let lo = lower_face(d);
     let up = plate_normal(d) * d.tine_thickness;
     let mut m = MeshBuilder::default();
@@ -35,5 +36,5 @@ pub(crate) fn tine_shell(d: &Dims) -> TriMesh {
         let j = (k + 1) % 3;
         m.quad_away(l[k], l[j], u[j], u[k], centre);
     }
-    m.finish().0
+    m.finish()
 }

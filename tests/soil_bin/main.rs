@@ -56,8 +56,19 @@ fn plate(width: f64, depth: f64) -> TriMesh {
 }
 
 fn pass(mesh: &TriMesh, depth: f64, speed: f64) -> TillOutcome {
+    pass_on(bed(), mesh, &[], depth, speed).unwrap()
+}
+
+/// A quiet pass of `mesh` (its triangles labelled by `parts`, or none) through `bed`.
+fn pass_on(
+    bed: &Bed,
+    mesh: &TriMesh,
+    parts: &[ToolPart],
+    depth: f64,
+    speed: f64,
+) -> subsoil::Result<TillOutcome> {
     let mut quiet = |_: PassEvent<'_>| {};
-    run_tool_pass(bed(), "plate", mesh, &[], depth, speed, None, &mut quiet).unwrap()
+    run_tool_pass(bed, "plate", mesh, parts, depth, speed, None, &mut quiet)
 }
 
 #[test]
@@ -216,8 +227,7 @@ fn flat_plate_draft_rises_with_immersed_area() {
 #[test]
 fn bad_input_gives_clear_errors() {
     let error = |mesh: &TriMesh, parts: &[ToolPart], depth: f64, speed: f64| {
-        let mut quiet = |_: PassEvent<'_>| {};
-        run_tool_pass(bed(), "plate", mesh, parts, depth, speed, None, &mut quiet)
+        pass_on(bed(), mesh, parts, depth, speed)
             .err()
             .unwrap()
             .to_string()
@@ -255,8 +265,7 @@ fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
         pass_inputs(&sleepy, "plate", &mesh, 0.06, 5.0),
         "a pass with sleeping particles must not reuse one without"
     );
-    let mut quiet = |_: PassEvent<'_>| {};
-    let on = run_tool_pass(&sleepy, "plate", &mesh, &[], 0.06, 5.0, None, &mut quiet).unwrap();
+    let on = pass_on(&sleepy, &mesh, &[], 0.06, 5.0).unwrap();
     let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
     assert!(f.iter().all(|a| (0.0..=1.0).contains(a)), "{f:?}");
     // The settled bed falls asleep before the plate reaches most of it (here ≈ 40 % early
@@ -290,8 +299,7 @@ fn a_pass_may_step_finer_than_its_bed() {
         pass_inputs(&fine, "plate", &mesh, 0.06, 5.0),
         "a pass at another time step must not reuse one at the bed's"
     );
-    let mut quiet = |_: PassEvent<'_>| {};
-    let r = run_tool_pass(&fine, "plate", &mesh, &[], 0.06, 5.0, None, &mut quiet).unwrap();
+    let r = pass_on(&fine, &mesh, &[], 0.06, 5.0).unwrap();
     let ratio = r.result.steps as f64 / coarse.result.steps as f64;
     assert!((ratio - 2.0).abs() < 0.01, "steps fine/coarse {ratio}");
     let draft = r.result.draft_n / coarse.result.draft_n;
@@ -299,7 +307,7 @@ fn a_pass_may_step_finer_than_its_bed() {
     // Beyond 40 % of the Rayleigh step is refused before anything runs.
     let mut wild = bed().clone();
     wild.spec.pass_time_step_fraction = Some(0.9);
-    let e = run_tool_pass(&wild, "plate", &mesh, &[], 0.06, 5.0, None, &mut quiet)
+    let e = pass_on(&wild, &mesh, &[], 0.06, 5.0)
         .err()
         .unwrap()
         .to_string();
@@ -320,8 +328,7 @@ fn a_frozen_far_field_holds_the_soil_ahead_until_the_tool_comes() {
         pass_inputs(&held, "plate", &mesh, 0.06, 5.0),
         "a pass with a frozen far field must not reuse one without"
     );
-    let mut quiet = |_: PassEvent<'_>| {};
-    let on = run_tool_pass(&held, "plate", &mesh, &[], 0.06, 5.0, None, &mut quiet).unwrap();
+    let on = pass_on(&held, &mesh, &[], 0.06, 5.0).unwrap();
     let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
     assert!(f[0] < 0.5, "awake at the start {}", f[0]);
     assert!(f[f.len() - 1] > f[0] + 0.2, "{f:?}");
@@ -353,19 +360,7 @@ fn the_draft_splits_over_edge_shank_and_tine_and_sums_to_the_total() {
         assert!(c.iter().any(|v| v.y.abs() < 1e-12), "{c:?}");
         assert!(c.iter().all(|v| v.y.abs() <= 0.008 + 1e-12), "{c:?}");
     }
-    let mut quiet = |_: PassEvent<'_>| {};
-    let depth = design.working_depth_m();
-    let out = run_tool_pass(
-        bed(),
-        "small CBSA",
-        &mesh,
-        &parts,
-        depth,
-        5.0,
-        None,
-        &mut quiet,
-    )
-    .unwrap();
+    let out = pass_on(bed(), &mesh, &parts, design.working_depth_m(), 5.0).unwrap();
     for s in &out.samples {
         let p = s.part_force_n.expect("a parametric tool has parts");
         for k in 0..3 {

@@ -58,22 +58,21 @@ impl PartForce {
     /// The window means of each part from the records `window` (none where they have no
     /// part split).
     pub fn from_records(window: &[ForceSample]) -> Result<Option<Vec<PartForce>>> {
-        if window.is_empty() || window.iter().any(|s| s.part_force_n.is_none()) {
+        let Some(split) = window
+            .iter()
+            .map(|s| s.part_force_n)
+            .collect::<Option<Vec<_>>>()
+            .filter(|v| !v.is_empty())
+        else {
             return Ok(None);
-        }
-        let series = |k: usize, c: usize| -> Vec<f64> {
-            window
-                .iter()
-                .map(|s| s.part_force_n.map_or(0.0, |p| p[k][c]))
-                .collect()
         };
         ToolPart::ALL
             .iter()
             .map(|&part| {
                 let k = part.index();
-                let draft: Vec<f64> = series(k, 0).iter().map(|f| -f).collect();
-                let d = batch_means(&draft)?;
-                let v = batch_means(&series(k, 2))?;
+                let draft: Vec<f64> = split.iter().map(|p| -p[k][0]).collect();
+                let vertical: Vec<f64> = split.iter().map(|p| p[k][2]).collect();
+                let (d, v) = (batch_means(&draft)?, batch_means(&vertical)?);
                 Ok(PartForce {
                     part,
                     draft_n: d.mean,
