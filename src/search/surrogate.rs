@@ -346,15 +346,7 @@ impl<O: BatchObjective> Search<'_, O> {
         let mut by_distance: Vec<(f64, usize)> = points
             .iter()
             .enumerate()
-            .map(|(i, (u, _))| {
-                (
-                    u.iter()
-                        .zip(centre)
-                        .map(|(a, b)| (a - b).abs())
-                        .fold(0.0, f64::max),
-                    i,
-                )
-            })
+            .map(|(i, (u, _))| (max_norm_distance(u, centre), i))
             .collect();
         by_distance.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let total = by_distance.len();
@@ -417,6 +409,14 @@ impl<O: BatchObjective> Search<'_, O> {
         let m = minimise_in_box(|u| surrogate.eval(u), &trust, &starts)?;
         Ok((m.x, m.value))
     }
+}
+
+/// Largest coordinate difference of two points (the trust region's norm).
+fn max_norm_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0, f64::max)
 }
 
 fn validate(config: &SurrogateConfig) -> Result<Bounds> {
@@ -552,11 +552,7 @@ pub fn minimise<O: BatchObjective>(
         let surrogate = search.local_fit(&centre)?;
         let (candidate, candidate_model) = search.surrogate_minimum(&surrogate, &centre, radius)?;
         let predicted_reduction = surrogate.eval(&centre) - candidate_model;
-        let step = candidate
-            .iter()
-            .zip(&centre)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let step = max_norm_distance(&candidate, &centre);
         let mut batch = vec![(candidate.clone(), Role::SurrogateOptimum)];
         if config.batch_size > 1 {
             let seed = config.seed ^ (iteration as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
@@ -585,11 +581,7 @@ pub fn minimise<O: BatchObjective>(
                         let (next, _) = search.surrogate_minimum(&fit, &centre, radius)?;
                         // A lie too weak to move the minimiser: explore instead of repeating.
                         let repeats = batch.iter().any(|(u, _)| {
-                            u.iter()
-                                .zip(&next)
-                                .map(|(a, b)| (a - b).abs())
-                                .fold(0.0, f64::max)
-                                < LIAR_MIN_SEPARATION * radius
+                            max_norm_distance(u, &next) < LIAR_MIN_SEPARATION * radius
                         });
                         let (u, role) = if repeats {
                             (fallback, Role::Exploration)
@@ -698,6 +690,16 @@ mod tests {
         move |points: &[Vec<f64>]| Ok(points.iter().map(|x| f(x)).collect())
     }
 
+    /// `x` within `tolerance` (coded units, per variable) of the bowl's minimum (2.5, 15, 1.05).
+    fn assert_near_bowl_minimum(x: &[f64], tolerance: f64) {
+        let truth = [2.5, 15.0, 1.05];
+        let half = [3.0, 8.5, 0.2];
+        for i in 0..3 {
+            let coded_error = (x[i] - truth[i]).abs() / half[i];
+            assert!(coded_error < tolerance, "variable {i}: {x:?}");
+        }
+    }
+
     fn bowl_config(budget: usize) -> SurrogateConfig {
         let mut c = SurrogateConfig::new(vec![0.0, 8.0, 0.8], vec![6.0, 25.0, 1.2], budget);
         c.seed = 11;
@@ -708,16 +710,7 @@ mod tests {
     #[test]
     fn surrogate_finds_noisy_bowl_minimum_within_budget() {
         let r = minimise(&bowl_config(40), &mut batch_of(bowl), &[]).unwrap();
-        let truth = [2.5, 15.0, 1.05];
-        let half = [3.0, 8.5, 0.2];
-        for i in 0..3 {
-            let coded_error = (r.surrogate_optimum[i] - truth[i]).abs() / half[i];
-            assert!(
-                coded_error < 0.03,
-                "variable {i}: {:?}",
-                r.surrogate_optimum
-            );
-        }
+        assert_near_bowl_minimum(&r.surrogate_optimum, 0.03);
         assert_eq!(r.history.len(), 40);
         assert_eq!(r.new_evaluations, 40);
         assert_eq!(r.stop, StopReason::BudgetSpent);
@@ -807,16 +800,7 @@ mod tests {
         };
         let liar = minimise(&liar_config(40), &mut batch_of(bowl), &[]).unwrap();
         let spread = minimise(&bowl_config(40), &mut batch_of(bowl), &[]).unwrap();
-        let truth = [2.5, 15.0, 1.05];
-        let half = [3.0, 8.5, 0.2];
-        for i in 0..3 {
-            let coded_error = (liar.surrogate_optimum[i] - truth[i]).abs() / half[i];
-            assert!(
-                coded_error < 0.05,
-                "variable {i}: {:?}",
-                liar.surrogate_optimum
-            );
-        }
+        assert_near_bowl_minimum(&liar.surrogate_optimum, 0.05);
         let roles = |r: &SurrogateResult, role| r.history.iter().filter(|e| e.role == role).count();
         assert!(
             roles(&liar, Role::LiarOptimum) > roles(&liar, Role::Exploration),
@@ -841,36 +825,27 @@ mod tests {
             later(&spread)
         );
         // Points of one batch stay apart.
+        let c = bowl_config(40);
+        let bounds = Bounds::new(&c.lower, &c.upper).unwrap();
         for it in 1..=liar.iterations {
             let batch: Vec<Vec<f64>> = liar
                 .history
                 .iter()
                 .filter(|e| e.iteration == it)
-                .map(|e| liar_coded(&e.x))
+                .map(|e| bounds.to_coded(&e.x))
                 .collect();
             for (a, u) in batch.iter().enumerate() {
                 for v in &batch[a + 1..] {
-                    let d = u
-                        .iter()
-                        .zip(v)
-                        .map(|(p, q)| (p - q).abs())
-                        .fold(0.0, f64::max);
-                    assert!(d > 1e-3, "iteration {it}: {u:?} {v:?}");
+                    assert!(
+                        max_norm_distance(u, v) > 1e-3,
+                        "iteration {it}: {u:?} {v:?}"
+                    );
                 }
             }
         }
         let resumed = minimise(&liar_config(40), &mut batch_of(bowl), &liar.history[..21]).unwrap();
         assert_eq!(resumed.history, liar.history);
         assert_eq!(resumed.new_evaluations, 19);
-    }
-
-    /// A point of the bowl's box in coded units.
-    fn liar_coded(x: &[f64]) -> Vec<f64> {
-        let (lo, hi) = ([0.0, 8.0, 0.8], [6.0, 25.0, 1.2]);
-        x.iter()
-            .zip(lo.iter().zip(hi))
-            .map(|(v, (l, h))| 2.0 * (v - l) / (h - l) - 1.0)
-            .collect()
     }
 
     #[test]
