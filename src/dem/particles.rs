@@ -16,8 +16,14 @@ pub struct Particles {
     pub omega: Vec<Vec3>,
     /// Forces of the last evaluation, N.
     pub force: Vec<Vec3>,
-    /// Torques of the last evaluation, N·m.
+    /// Torques of the last evaluation, N·m (under implicit rolling without the rolling
+    /// friction, which `rolling_limit` bounds).
     pub torque: Vec<Vec3>,
+    /// Rolling limits `Σ μ_r F_n R` of the last evaluation, N·m, under implicit rolling
+    /// (`crate::dem::contact::rolling::dry_spin`); zero under the explicit models. Stored by
+    /// the checkpoint's own record, not with the particles.
+    #[serde(skip)]
+    pub rolling_limit: Vec<f64>,
     /// Radii, m.
     pub radius: Vec<f64>,
     /// Masses, kg.
@@ -79,6 +85,7 @@ impl Particles {
         self.omega.push(Vec3::zeros());
         self.force.push(Vec3::zeros());
         self.torque.push(Vec3::zeros());
+        self.rolling_limit.push(0.0);
         self.radius.push(radius);
         self.mass.push(mass);
         self.material.push(material as u16);
@@ -108,6 +115,7 @@ impl Particles {
         filter(&mut self.omega, keep);
         filter(&mut self.force, keep);
         filter(&mut self.torque, keep);
+        filter(&mut self.rolling_limit, keep);
         filter(&mut self.radius, keep);
         filter(&mut self.mass, keep);
         filter(&mut self.material, keep);
@@ -125,6 +133,7 @@ impl Particles {
         apply(&mut self.omega, order);
         apply(&mut self.force, order);
         apply(&mut self.torque, order);
+        apply(&mut self.rolling_limit, order);
         apply(&mut self.radius, order);
         apply(&mut self.mass, order);
         apply(&mut self.material, order);

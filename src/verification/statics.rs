@@ -1,9 +1,10 @@
-//! Conservation and statics: energy at e = 1, rolling deceleration, a column's weight on the
-//! floor, the Rayleigh step of Table 1, and one contact per smooth mesh surface.
+//! Conservation and statics: energy at e = 1, rolling deceleration, a sphere held or rolling
+//! on a slope, a column's weight on the floor, the Rayleigh step of Table 1, and one contact
+//! per smooth mesh surface.
 
 use super::CaseResult;
 use super::impacts::{sphere_on_sphere, sphere_on_wall};
-use crate::dem::contact::hertz;
+use crate::dem::contact::{hertz, rolling::RollingModel};
 use crate::dem::material::{Material, MaterialSet, PairCoefficients, rayleigh_time_step};
 use crate::dem::mesh::{TriMesh, Vec3};
 use crate::dem::simulation::{SimConfig, Simulation};
@@ -33,7 +34,9 @@ fn pair(e: f64, mu: f64, mu_r: f64) -> PairCoefficients {
 pub fn conservation_and_statics() -> Result<Vec<CaseResult>> {
     let mut out = Vec::new();
     out.extend(energy()?);
-    out.push(rolling_deceleration()?);
+    out.push(rolling_deceleration(RollingModel::OwnSpin)?);
+    out.push(rolling_deceleration(RollingModel::OwnSpinImplicit)?);
+    out.extend(rolling_on_slopes()?);
     out.push(column_weight()?);
     // Table 1 at 4 mm: the smallest Rayleigh step of the three layers.
     let layers = [
@@ -84,27 +87,16 @@ fn energy() -> Result<Vec<CaseResult>> {
     ])
 }
 
-/// A rolling sphere with rolling friction μ_r decelerates at (5/7) μ_r g.
-fn rolling_deceleration() -> Result<CaseResult> {
+/// A rolling sphere with rolling friction μ_r decelerates at (5/7) μ_r g, under either
+/// integration of the rolling torque.
+fn rolling_deceleration(model: RollingModel) -> Result<CaseResult> {
     let m = soil("plough_layer", 2580.0, 0.3, 1e8);
     let (r, mu_r, g) = (0.005, 0.1, 9.81);
-    let set = MaterialSet::new(vec![m.clone()], "verification", |_, _| {
-        Ok(pair(0.5, 0.5, mu_r))
-    })?;
-    let dt = 0.1 * rayleigh_time_step(r, &m);
-    let mut sim = Simulation::new(
-        SimConfig::new(dt, 1e-3, Vec3::repeat(-10.0), Vec3::repeat(10.0)),
-        set,
-    )?;
-    let weight = m.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3) * g;
-    let e_star = 1.0 / ((1.0 - 0.09) / m.youngs_modulus() * 2.0);
-    // Start at the static overlap so no bounce disturbs the measurement.
-    let delta = (3.0 * weight / (4.0 * e_star * r.sqrt())).powf(2.0 / 3.0);
-    sim.add_particle(Vec3::new(0.0, 0.0, r - delta), r, 0, 0)?;
-    sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::z(), 0));
+    let mut sim = sphere_at_rest_on_floor(&m, r, mu_r, 0.1, model, Vec3::new(0.0, 0.0, -g))?;
     let v0 = 0.5;
+    let arm = sim.particles().position[0].z;
     sim.particles_mut().velocity[0] = Vec3::new(v0, 0.0, 0.0);
-    sim.particles_mut().omega[0] = Vec3::new(0.0, v0 / (r - delta), 0.0);
+    sim.particles_mut().omega[0] = Vec3::new(0.0, v0 / arm, 0.0);
     let (t1, t2) = (0.02, 0.2);
     let mut v1 = 0.0;
     while sim.time() < t2 {
@@ -114,12 +106,85 @@ fn rolling_deceleration() -> Result<CaseResult> {
         }
     }
     let a = (v1 - sim.particles().velocity[0].x) / (sim.time() - t1);
-    Ok(CaseResult::new(
-        "rolling friction deceleration (m/s^2)",
-        5.0 / 7.0 * mu_r * g,
-        a,
-        0.01,
-    ))
+    let name = match model {
+        RollingModel::OwnSpinImplicit => "rolling friction deceleration, dry-friction kick (m/s^2)",
+        _ => "rolling friction deceleration (m/s^2)",
+    };
+    Ok(CaseResult::new(name, 5.0 / 7.0 * mu_r * g, a, 0.01))
+}
+
+/// One sphere of radius `r` resting on a floor at z = 0 at its static overlap (so that no
+/// bounce disturbs a measurement), rolling friction `mu_r`, step `fraction` of Rayleigh's.
+fn sphere_at_rest_on_floor(
+    m: &Material,
+    r: f64,
+    mu_r: f64,
+    fraction: f64,
+    model: RollingModel,
+    gravity: Vec3,
+) -> Result<Simulation> {
+    let set = MaterialSet::new(vec![m.clone()], "verification", |_, _| {
+        Ok(pair(0.5, 0.5, mu_r))
+    })?;
+    let dt = fraction * rayleigh_time_step(r, m);
+    let mut config = SimConfig::new(dt, 1e-3, Vec3::repeat(-10.0), Vec3::repeat(10.0));
+    config.gravity = gravity;
+    config.rolling_model = model;
+    let mut sim = Simulation::new(config, set)?;
+    let weight = m.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3) * -gravity.z;
+    let e_star = 1.0 / ((1.0 - m.poisson_ratio.powi(2)) / m.youngs_modulus() * 2.0);
+    let delta = (3.0 * weight / (4.0 * e_star * r.sqrt())).powf(2.0 / 3.0);
+    sim.add_particle(Vec3::new(0.0, 0.0, r - delta), r, 0, 0)?;
+    sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::z(), 0));
+    Ok(sim)
+}
+
+/// A sphere on a slope with sliding friction 0.5 and rolling friction 0.1, at the 20 % step of
+/// every preset. Below the rolling limit (tan θ = 0.05) the model holds it; the dry-friction
+/// kick does so exactly (the explicit torque creeps at 22 µm/s here,
+/// `results/sensitivity/rolling-creep.md`). Above it (tan θ = 0.15) it rolls down at
+/// (5/7) g (sin θ − μ_r cos θ).
+fn rolling_on_slopes() -> Result<Vec<CaseResult>> {
+    let m = soil("plough_layer", 2580.0, 0.3, 1e8);
+    let (r, mu_r, g) = (0.005, 0.1, 9.81);
+    let on_slope = |tan: f64| -> Result<(f64, f64)> {
+        let th = f64::atan(tan);
+        let gravity = Vec3::new(g * th.sin(), 0.0, -g * th.cos());
+        let model = RollingModel::OwnSpinImplicit;
+        let mut sim = sphere_at_rest_on_floor(&m, r, mu_r, 0.2, model, gravity)?;
+        // Settle the contact's first moments, then measure over 0.2 s.
+        while sim.time() < 0.05 {
+            sim.step()?;
+        }
+        let (x0, v0, t0) = (
+            sim.particles().position[0].x,
+            sim.particles().velocity[0].x,
+            sim.time(),
+        );
+        while sim.time() < t0 + 0.2 {
+            sim.step()?;
+        }
+        let t = sim.time() - t0;
+        let p = sim.particles();
+        Ok(((p.position[0].x - x0) / t, (p.velocity[0].x - v0) / t))
+    };
+    let (creep, _) = on_slope(0.05)?;
+    let (_, a) = on_slope(0.15)?;
+    let th = f64::atan(0.15);
+    Ok(vec![
+        CaseResult::new(
+            "held on a slope below the rolling limit, dry-friction kick: creep (m/s)",
+            0.0,
+            creep,
+            1e-9,
+        ),
+        CaseResult::new(
+            "rolling down a slope above the rolling limit, dry-friction kick (m/s^2)",
+            5.0 / 7.0 * g * (th.sin() - mu_r * th.cos()),
+            a,
+            0.01,
+        ),
+    ])
 }
 
 /// A settled, packed column carries its weight on the floor (frictionless side walls).

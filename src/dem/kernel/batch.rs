@@ -2,7 +2,7 @@
 //! that the compiler vectorises it; its twin for 256-bit vectors is `batch_avx.rs`, its
 //! reference the scalar law (`law.rs`), operation for operation.
 
-use super::law::{geometry, torques};
+use super::law::{IMPLICIT, OWN_SPIN, RELATIVE, geometry, rolling_mode, torques};
 use super::{BATCH, Batch, BatchIn, BatchMid, BatchOut, PairInput, PairKernel, Z, Z3, get3, set3};
 use crate::dem::contact::{
     self, LawConstants, jkr, mindlin::TangentialModel, rolling::RollingModel,
@@ -62,6 +62,8 @@ impl Batch {
                 force: Z3,
                 torque_i: Z3,
                 torque_j: Z3,
+                rolling_i: Z,
+                rolling_j: Z,
                 history: Z3,
                 scalar: [false; BATCH],
             },
@@ -208,14 +210,15 @@ impl Batch {
         avx2: bool,
     ) {
         // The rolling model is the run's, the same in every law.
-        match law.rolling {
-            RollingModel::OwnSpin => self.run_with::<UNIFORM, false>(law, jkr, hertz, dt, avx2),
-            RollingModel::Relative => self.run_with::<UNIFORM, true>(law, jkr, hertz, dt, avx2),
+        match rolling_mode(law.rolling) {
+            OWN_SPIN => self.run_with::<UNIFORM, OWN_SPIN>(law, jkr, hertz, dt, avx2),
+            RELATIVE => self.run_with::<UNIFORM, RELATIVE>(law, jkr, hertz, dt, avx2),
+            _ => self.run_with::<UNIFORM, IMPLICIT>(law, jkr, hertz, dt, avx2),
         }
     }
 
     /// [`Batch::run`] for one rolling model.
-    fn run_with<const UNIFORM: bool, const RELATIVE: bool>(
+    fn run_with<const UNIFORM: bool, const ROLLING: u8>(
         &mut self,
         law: &LawConstants,
         jkr: bool,
@@ -225,9 +228,9 @@ impl Batch {
     ) {
         let (input, mid, out) = (&self.input, &mut self.mid, &mut self.out);
         match (jkr, hertz) {
-            (true, false) => law_loops::<JKR, UNIFORM, RELATIVE>(input, law, mid, out, dt, avx2),
-            (false, _) => law_loops::<HERTZ, UNIFORM, RELATIVE>(input, law, mid, out, dt, avx2),
-            (true, true) => law_loops::<MIXED, UNIFORM, RELATIVE>(input, law, mid, out, dt, avx2),
+            (true, false) => law_loops::<JKR, UNIFORM, ROLLING>(input, law, mid, out, dt, avx2),
+            (false, _) => law_loops::<HERTZ, UNIFORM, ROLLING>(input, law, mid, out, dt, avx2),
+            (true, true) => law_loops::<MIXED, UNIFORM, ROLLING>(input, law, mid, out, dt, avx2),
         }
         // The loops know EDEM's tangential rule only; under another (a cross-code check, the
         // same in every law of the run) every contact takes the scalar law, which knows all.
@@ -296,7 +299,7 @@ pub(super) const MIXED: u8 = 2;
 /// latency). The operations and their order per contact are the scalar law's. `avx2`: the
 /// loops compiled for AVX2 (the same operations four wide).
 #[inline(always)]
-fn law_loops<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
+fn law_loops<const MODE: u8, const UNIFORM: bool, const ROLLING: u8>(
     input: &BatchIn,
     law: &LawConstants,
     mid: &mut BatchMid,
@@ -307,22 +310,22 @@ fn law_loops<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the kernel takes the AVX2 path only where the processor has AVX2.
-        return unsafe { evaluate_avx2::<MODE, UNIFORM, RELATIVE>(input, law, mid, out, dt) };
+        return unsafe { evaluate_avx2::<MODE, UNIFORM, ROLLING>(input, law, mid, out, dt) };
     }
     let _ = avx2;
-    evaluate::<MODE, UNIFORM, RELATIVE>(input, law, mid, out, dt)
+    evaluate::<MODE, UNIFORM, ROLLING>(input, law, mid, out, dt)
 }
 
 /// [`evaluate_with`] for the build's target.
 #[inline(never)]
-fn evaluate<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
+fn evaluate<const MODE: u8, const UNIFORM: bool, const ROLLING: u8>(
     input: &BatchIn,
     law: &LawConstants,
     mid: &mut BatchMid,
     out: &mut BatchOut,
     dt: f64,
 ) {
-    evaluate_with::<MODE, UNIFORM, RELATIVE>(input, law, mid, out, dt)
+    evaluate_with::<MODE, UNIFORM, ROLLING>(input, law, mid, out, dt)
 }
 
 /// [`evaluate_with`] compiled for AVX2 (the compiler vectorises its loops four wide).
@@ -332,19 +335,19 @@ fn evaluate<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx,avx2")]
 #[inline(never)]
-unsafe fn evaluate_avx2<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
+unsafe fn evaluate_avx2<const MODE: u8, const UNIFORM: bool, const ROLLING: u8>(
     input: &BatchIn,
     law: &LawConstants,
     mid: &mut BatchMid,
     out: &mut BatchOut,
     dt: f64,
 ) {
-    evaluate_with::<MODE, UNIFORM, RELATIVE>(input, law, mid, out, dt)
+    evaluate_with::<MODE, UNIFORM, ROLLING>(input, law, mid, out, dt)
 }
 
 /// The law loops themselves (see the comment above `law_loops`).
 #[inline(always)]
-fn evaluate_with<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
+fn evaluate_with<const MODE: u8, const UNIFORM: bool, const ROLLING: u8>(
     input: &BatchIn,
     law: &LawConstants,
     mid: &mut BatchMid,
@@ -391,10 +394,15 @@ fn evaluate_with<const MODE: u8, const UNIFORM: bool, const RELATIVE: bool>(
         let q = input.get_with(k, if UNIFORM { *law } else { input.law(k) });
         let (g, arm_i, arm_j) = mid.geometry(k);
         let s = contact::stick(&q.law, &g, mid.a[k], mid.x[k], q.xi, dt);
-        let (ti, tj) = torques::<RELATIVE>(&q, &g.normal, &s.tangential, s.repulsive, arm_i, arm_j);
+        let (ti, tj, li, lj) =
+            torques::<ROLLING>(&q, &g.normal, &s.tangential, s.repulsive, arm_i, arm_j);
         set3(&mut out.force, k, &(s.normal + s.tangential));
         set3(&mut out.torque_i, k, &ti);
         set3(&mut out.torque_j, k, &tj);
+        if ROLLING == IMPLICIT {
+            out.rolling_i[k] = li;
+            out.rolling_j[k] = lj;
+        }
         set3(&mut out.history, k, &s.history);
         out.scalar[k] = s.slides | !mid.ok[k];
     }

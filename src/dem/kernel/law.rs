@@ -5,7 +5,7 @@
 use super::{PairInput, PairOutput};
 use crate::dem::contact::{
     self, ContactGeometry,
-    rolling::{RollingModel, inverse_spin, rolling_torque_with_inverse_spin},
+    rolling::{RollingModel, inverse_spin, rolling_limit, rolling_torque_with_inverse_spin},
 };
 use crate::dem::mesh::Vec3;
 
@@ -28,31 +28,59 @@ pub(super) fn geometry(q: &PairInput) -> (ContactGeometry, f64, f64) {
     (g, arm_i, arm_j)
 }
 
-/// Torques on i and j: the tangential force's moment plus rolling resistance, against each
-/// particle's own spin or (`RELATIVE`) the pair's relative spin (see `RollingModel`).
+/// How a kernel loop applies rolling friction: the run's [`RollingModel`] as a constant.
+pub(super) const OWN_SPIN: u8 = 0;
+pub(super) const RELATIVE: u8 = 1;
+pub(super) const IMPLICIT: u8 = 2;
+
+/// The kernel's constant for `model`.
 #[inline(always)]
-pub(super) fn torques<const RELATIVE: bool>(
+pub(super) fn rolling_mode(model: RollingModel) -> u8 {
+    match model {
+        RollingModel::OwnSpin => OWN_SPIN,
+        RollingModel::Relative => RELATIVE,
+        RollingModel::OwnSpinImplicit => IMPLICIT,
+    }
+}
+
+/// Torques on i and j: the tangential force's moment plus rolling resistance, against each
+/// particle's own spin or (`RELATIVE`) the pair's relative spin (see `RollingModel`); under
+/// `IMPLICIT` no rolling torque but each particle's share of its rolling limit (the last two;
+/// zero otherwise), which the kick applies.
+#[inline(always)]
+pub(super) fn torques<const ROLLING: u8>(
     q: &PairInput,
     n: &Vec3,
     tangential: &Vec3,
     repulsive: f64,
     arm_i: f64,
     arm_j: f64,
-) -> (Vec3, Vec3) {
+) -> (Vec3, Vec3, f64, f64) {
     let tq = n.cross(tangential);
     let mu_r = q.law.pair.rolling_friction;
-    if RELATIVE {
-        let w = q.wi - q.wj;
-        let s = inverse_spin(&w);
-        (
-            -tq * arm_i + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_i, &w, s),
-            -tq * arm_j + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_j, &-w, s),
-        )
-    } else {
-        (
+    match ROLLING {
+        RELATIVE => {
+            let w = q.wi - q.wj;
+            let s = inverse_spin(&w);
+            (
+                -tq * arm_i + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_i, &w, s),
+                -tq * arm_j + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_j, &-w, s),
+                0.0,
+                0.0,
+            )
+        }
+        IMPLICIT => (
+            -tq * arm_i,
+            -tq * arm_j,
+            rolling_limit(mu_r, repulsive, arm_i),
+            rolling_limit(mu_r, repulsive, arm_j),
+        ),
+        _ => (
             -tq * arm_i + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_i, &q.wi, q.si),
             -tq * arm_j + rolling_torque_with_inverse_spin(mu_r, repulsive, arm_j, &q.wj, q.sj),
-        )
+            0.0,
+            0.0,
+        ),
     }
 }
 
@@ -77,11 +105,12 @@ pub(super) fn pair_with_radius(
 ) -> PairOutput {
     let mut history = q.xi;
     let c = contact::finish(&contact::stick(&q.law, g, a, x, q.xi, dt), &mut history);
-    let torques = match q.law.rolling {
-        RollingModel::OwnSpin => torques::<false>,
-        RollingModel::Relative => torques::<true>,
+    let torques = match rolling_mode(q.law.rolling) {
+        OWN_SPIN => torques::<OWN_SPIN>,
+        RELATIVE => torques::<RELATIVE>,
+        _ => torques::<IMPLICIT>,
     };
-    let (torque_i, torque_j) = torques(
+    let (torque_i, torque_j, rolling_i, rolling_j) = torques(
         q,
         &g.normal,
         &c.tangential,
@@ -93,6 +122,8 @@ pub(super) fn pair_with_radius(
         force: c.force,
         torque_i,
         torque_j,
+        rolling_i,
+        rolling_j,
         history,
     }
 }

@@ -26,6 +26,8 @@ pub(crate) struct PairToJ {
     pub force: Vec3,
     /// Torque on the second particle, N·m.
     pub torque_j: Vec3,
+    /// The second particle's share of its rolling limit, N·m (implicit rolling only).
+    pub rolling_j: f64,
 }
 
 /// What the range test reads of a particle: position and radius, two to a cache line.
@@ -160,6 +162,9 @@ struct PairOutput {
     force: Vec3,
     torque_i: Vec3,
     torque_j: Vec3,
+    /// Shares of i's and j's rolling limits (implicit rolling; zero otherwise).
+    rolling_i: f64,
+    rolling_j: f64,
     history: Vec3,
 }
 
@@ -238,6 +243,9 @@ struct BatchOut {
     force: Col3,
     torque_i: Col3,
     torque_j: Col3,
+    /// Written only under implicit rolling.
+    rolling_i: Col,
+    rolling_j: Col,
     history: Col3,
     scalar: [bool; BATCH],
 }
@@ -268,34 +276,27 @@ const Z: Col = [0.0; BATCH];
 const Z3: Col3 = [Z; 3];
 
 impl PairKernel<'_> {
-    /// Rows `i0..i1` (whole blocks); the slices hold exactly those rows' pairs, share
-    /// slots and particles. Returns the worst overlap ratio and its pair (first pair on
-    /// ties; 0 when no overlap came near the limit, see [`PairKernel::watch`]).
-    pub fn rows(
-        &self,
-        i0: usize,
-        i1: usize,
-        history: &mut [Vec3],
-        shares: &mut [PairToJ],
-        force: &mut [Vec3],
-        torque: &mut [Vec3],
-    ) -> (f64, usize) {
+    /// Rows `i0..i1` (whole blocks); `out` holds exactly those rows' pairs, share slots and
+    /// particles. Returns the worst overlap ratio and its pair (first pair on ties; 0 when no
+    /// overlap came near the limit, see [`PairKernel::watch`]).
+    pub fn rows(&self, i0: usize, i1: usize, out: RowOutputs<'_>) -> (f64, usize) {
         if i1 - i0 > ROW_BLOCK {
             // Split on a block boundary: a task is a whole number of blocks.
             let mid = i0 + (i1 - i0).div_ceil(ROW_BLOCK) / 2 * ROW_BLOCK;
-            let split = (self.row_start[mid] - self.row_start[i0]) as usize;
-            let (h0, h1) = history.split_at_mut(split);
+            let pairs = (self.row_start[mid] - self.row_start[i0]) as usize;
             let slots =
                 self.block_slot_start[mid / ROW_BLOCK] - self.block_slot_start[i0 / ROW_BLOCK];
-            let (o0, o1) = shares.split_at_mut(slots as usize);
-            let (f0, f1) = force.split_at_mut(mid - i0);
-            let (t0, t1) = torque.split_at_mut(mid - i0);
-            let (a, b) = rayon::join(
-                || self.rows(i0, mid, h0, o0, f0, t0),
-                || self.rows(mid, i1, h1, o1, f1, t1),
-            );
+            let (o0, o1) = out.split(pairs, slots as usize, mid - i0);
+            let (a, b) = rayon::join(|| self.rows(i0, mid, o0), || self.rows(mid, i1, o1));
             return if b.0 > a.0 { b } else { a };
         }
+        let RowOutputs {
+            history,
+            shares,
+            force,
+            torque,
+            rolling,
+        } = out;
         let mut out = Slices {
             row_base: i0,
             base: self.row_start[i0] as usize,
@@ -304,6 +305,7 @@ impl PairKernel<'_> {
             shares,
             force,
             torque,
+            rolling,
             worst: Worst::NONE,
         };
         TASK_BATCH.with_borrow_mut(|batch| {
@@ -354,6 +356,7 @@ impl PairKernel<'_> {
             *f = self.gravity * h.m;
             *t = Vec3::zeros();
         }
+        out.rolling.fill(0.0);
         // The block's pairs as one stream, in list order (rows are short, a few pairs each:
         // a loop per row would end in a mispredicted branch for nearly every particle).
         let (p0, p1) = (self.row_start[i0] as usize, self.row_start[i1] as usize);
@@ -539,14 +542,26 @@ impl PairKernel<'_> {
                 out_force[row] += force;
                 out_torque[row] += get3(&b.out.torque_i, k);
                 out.history[kl] = get3(&b.out.history, k);
+                // Rolling limits only under implicit rolling (the slice is empty otherwise).
+                let implicit = !out.rolling.is_empty();
+                let rolling_j = if implicit { b.out.rolling_j[k] } else { 0.0 };
+                if implicit {
+                    out.rolling[row] += b.out.rolling_i[k];
+                }
                 let j = b.second[k] as usize;
                 if j < rows {
                     // Same block: the second particle's share is added here.
                     out_force[j] -= force;
                     out_torque[j] += torque_j;
+                    if implicit {
+                        out.rolling[j] += rolling_j;
+                    }
                 } else {
-                    out.shares[self.cross_slot[out.base + kl] as usize - out.slot_base] =
-                        PairToJ { force, torque_j };
+                    out.shares[self.cross_slot[out.base + kl] as usize - out.slot_base] = PairToJ {
+                        force,
+                        torque_j,
+                        rolling_j,
+                    };
                 }
             }
         }
@@ -593,8 +608,49 @@ impl PairKernel<'_> {
         set3(&mut b.out.force, k, &r.force);
         set3(&mut b.out.torque_i, k, &r.torque_i);
         set3(&mut b.out.torque_j, k, &r.torque_j);
+        b.out.rolling_i[k] = r.rolling_i;
+        b.out.rolling_j[k] = r.rolling_j;
         set3(&mut b.out.history, k, &r.history);
         true
+    }
+}
+
+/// What the kernel writes for a range of rows: the springs of their pairs, the shares of
+/// their block-crossing pairs, and per row its force, torque and (implicit rolling only; empty
+/// otherwise) rolling limit.
+pub(crate) struct RowOutputs<'a> {
+    pub history: &'a mut [Vec3],
+    pub shares: &'a mut [PairToJ],
+    pub force: &'a mut [Vec3],
+    pub torque: &'a mut [Vec3],
+    pub rolling: &'a mut [f64],
+}
+
+impl<'a> RowOutputs<'a> {
+    /// The outputs of the first `rows` rows (with their `pairs` pairs and `slots` share
+    /// slots), and of the rest.
+    fn split(self, pairs: usize, slots: usize, rows: usize) -> (Self, Self) {
+        let (h0, h1) = self.history.split_at_mut(pairs);
+        let (o0, o1) = self.shares.split_at_mut(slots);
+        let (f0, f1) = self.force.split_at_mut(rows);
+        let (t0, t1) = self.torque.split_at_mut(rows);
+        let (l0, l1) = self.rolling.split_at_mut(rows.min(self.rolling.len()));
+        (
+            RowOutputs {
+                history: h0,
+                shares: o0,
+                force: f0,
+                torque: t0,
+                rolling: l0,
+            },
+            RowOutputs {
+                history: h1,
+                shares: o1,
+                force: f1,
+                torque: t1,
+                rolling: l1,
+            },
+        )
     }
 }
 
@@ -610,6 +666,8 @@ struct Slices<'a> {
     shares: &'a mut [PairToJ],
     force: &'a mut [Vec3],
     torque: &'a mut [Vec3],
+    /// Rolling limits per row (implicit rolling; empty otherwise).
+    rolling: &'a mut [f64],
     worst: Worst,
 }
 

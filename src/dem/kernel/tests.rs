@@ -86,7 +86,11 @@ fn batch_gives_the_scalar_law_bit_for_bit() {
     let dt = 1.4e-5;
     let (mut vector, mut fallback, mut sliding) = (0, 0, 0);
     let cases = [(1, MIXED), (2, JKR), (3, HERTZ)];
-    let models = [RollingModel::OwnSpin, RollingModel::Relative];
+    let models = [
+        RollingModel::OwnSpin,
+        RollingModel::Relative,
+        RollingModel::OwnSpinImplicit,
+    ];
     let runs = models
         .into_iter()
         .flat_map(|r| cases.map(|c| (r, c)))
@@ -126,6 +130,7 @@ fn batch_gives_the_scalar_law_bit_for_bit() {
                         assert_eq!(bits(s.torque_i), bits(r.torque_i));
                         assert_eq!(bits(s.torque_j), bits(r.torque_j));
                         assert_eq!(bits(s.history), bits(r.history));
+                        assert_eq!(s.rolling_i.to_bits(), r.rolling_i.to_bits());
                         sliding += 1;
                     }
                     continue;
@@ -139,6 +144,10 @@ fn batch_gives_the_scalar_law_bit_for_bit() {
                 assert_eq!(bits(get3(&b.out.torque_i, k)), bits(r.torque_i));
                 assert_eq!(bits(get3(&b.out.torque_j, k)), bits(r.torque_j));
                 assert_eq!(bits(get3(&b.out.history, k)), bits(r.history));
+                if rolling.is_implicit() {
+                    assert_eq!(b.out.rolling_i[k].to_bits(), r.rolling_i.to_bits());
+                    assert_eq!(b.out.rolling_j[k].to_bits(), r.rolling_j.to_bits());
+                }
             }
         }
     }
@@ -353,6 +362,28 @@ fn the_rolling_model_changes_the_torques_only() {
         let rel = pair_scalar(&PairInput { law: relative, ..q }, dt).expect("in range");
         assert_eq!(own.force.map(f64::to_bits), rel.force.map(f64::to_bits));
         assert_eq!(own.history.map(f64::to_bits), rel.history.map(f64::to_bits));
+        // Implicit: the same force and spring, the torque without its rolling part, whose
+        // magnitude μ_r F_n R becomes each particle's limit.
+        let implicit = LawConstants {
+            rolling: RollingModel::OwnSpinImplicit,
+            ..q.law
+        };
+        let imp = pair_scalar(&PairInput { law: implicit, ..q }, dt).expect("in range");
+        assert_eq!(own.force.map(f64::to_bits), imp.force.map(f64::to_bits));
+        assert_eq!(own.history.map(f64::to_bits), imp.history.map(f64::to_bits));
+        let (rolling_i, rolling_j) = (own.torque_i - imp.torque_i, own.torque_j - imp.torque_j);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1e-30);
+        assert!(
+            close(rolling_i.norm(), imp.rolling_i),
+            "{rolling_i:?} vs {}",
+            imp.rolling_i
+        );
+        assert!(close(rolling_j.norm(), imp.rolling_j));
+        assert!(
+            rolling_i.dot(&q.wi) <= 0.0,
+            "the explicit torque opposes the spin"
+        );
+        assert_eq!((own.rolling_i, own.rolling_j), (0.0, 0.0));
         if own.torque_i == rel.torque_i {
             same += 1;
         } else {

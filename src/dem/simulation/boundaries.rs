@@ -2,7 +2,10 @@
 //! histories carried), and the boundaries' force records.
 
 use super::Simulation;
-use crate::dem::contact::{self, ContactGeometry, LawConstants, rolling::rolling_torque};
+use crate::dem::contact::{
+    self, ContactGeometry, LawConstants,
+    rolling::{rolling_limit, rolling_torque},
+};
 use crate::dem::kernel::{Motion, Sphere};
 use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
@@ -113,8 +116,8 @@ impl Boundaries<'_> {
     }
 
     /// Wall and mesh contacts of particle `i`: finds them (one per smooth surface), carries
-    /// histories, adds forces to `force`/`torque`, records the reaction in `slots`. Returns
-    /// the worst overlap ratio.
+    /// histories, adds forces, torques and (implicit rolling) rolling limits to `sums`,
+    /// records the reaction in `slots`. Returns the worst overlap ratio.
     #[inline(never)]
     #[allow(clippy::too_many_arguments)]
     pub(super) fn contacts(
@@ -125,8 +128,7 @@ impl Boundaries<'_> {
         p: &Particles,
         slots: &mut [WallSlot; WALL_SLOTS],
         count: &mut u8,
-        force: &mut Vec3,
-        torque: &mut Vec3,
+        (force, torque, rolling): (&mut Vec3, &mut Vec3, &mut f64),
     ) -> f64 {
         let (x, r, velocity, omega) = (s.x, s.r, m.v, m.w);
         let mat = p.material[i] as usize;
@@ -224,8 +226,14 @@ impl Boundaries<'_> {
             let lc = &self.laws[mat * self.n_mat + t.material as usize];
             if let Some(c) = contact::law_force(lc, &g, &mut hist, self.dt) {
                 *force += c.force;
-                *torque += -n.cross(&c.tangential) * arm
-                    + rolling_torque(lc.pair.rolling_friction, c.repulsive_normal, arm, &omega);
+                let mu_r = lc.pair.rolling_friction;
+                if lc.rolling.is_implicit() {
+                    *torque += -n.cross(&c.tangential) * arm;
+                    *rolling += rolling_limit(mu_r, c.repulsive_normal, arm);
+                } else {
+                    *torque += -n.cross(&c.tangential) * arm
+                        + rolling_torque(mu_r, c.repulsive_normal, arm, &omega);
+                }
                 worst = worst.max(delta / r);
                 if new_n < WALL_SLOTS {
                     slots[new_n] = WallSlot {

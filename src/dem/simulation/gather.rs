@@ -51,6 +51,7 @@ impl Simulation {
             omega: std::mem::take(&mut self.particles.omega),
             force: std::mem::take(&mut self.particles.force),
             torque: std::mem::take(&mut self.particles.torque),
+            rolling_limit: std::mem::take(&mut self.particles.rolling_limit),
         };
         let p = &self.particles;
         let reference = nl.reference_positions(n);
@@ -83,7 +84,7 @@ impl Simulation {
                 let i0 = c * CHUNK;
                 let (motion, slots, new) = (&mut motion[..n], &mut slots[..n], &mut new[..n]);
                 let (qx, qv, qw) = (&mut q.x[..n], &mut q.v[..n], &mut q.w[..n]);
-                let (qf, qt) = (&mut q.f[..n], &mut q.t[..n]);
+                let (qf, qt, ql) = (&mut q.f[..n], &mut q.t[..n], &mut q.l[..n]);
                 let old = &old_count[i0..i0 + n];
                 // Forces first, then (integrating) the kicks and drift in a loop of their
                 // own: straight-line code, with no call inside to spill its registers.
@@ -113,16 +114,19 @@ impl Simulation {
                         continue;
                     }
                     let s = &sphere[k];
-                    let (mut force, mut torque) = (qf[k], qt[k]);
+                    // The rolling limit stays zero under the explicit models (every share and
+                    // contact adds zero).
+                    let (mut force, mut torque, mut rolling) = (qf[k], qt[k], ql[k]);
                     let pairs = nl.cross_shares(i);
                     if !pairs.is_empty() {
-                        (force, torque) = add_second_shares(force, torque, pairs, shares);
+                        (force, torque, rolling) =
+                            add_second_shares(force, torque, rolling, pairs, shares);
                     }
                     if !bounds.nothing_near(i, s, new[k]) {
                         let (slots, count) = (&mut slots[k], &mut new[k]);
                         let m = &motion[k];
-                        let worst =
-                            bounds.contacts(i, s, m, p, slots, count, &mut force, &mut torque);
+                        let sums = (&mut force, &mut torque, &mut rolling);
+                        let worst = bounds.contacts(i, s, m, p, slots, count, sums);
                         if worst > report.worst {
                             (report.worst, report.worst_at) = (worst, i);
                         }
@@ -134,6 +138,7 @@ impl Simulation {
                     }
                     qf[k] = force;
                     qt[k] = torque;
+                    ql[k] = rolling;
                 }
                 if integrate {
                     let q = StateChunk {
@@ -142,6 +147,7 @@ impl Simulation {
                         w: qw,
                         f: qf,
                         t: qt,
+                        l: ql,
                     };
                     let (bad, moved2) =
                         kick_and_drift(i0, q, sphere, motion, reference, &limits, h, dt);
@@ -165,6 +171,7 @@ impl Simulation {
         self.particles.omega = state.omega;
         self.particles.force = state.force;
         self.particles.torque = state.torque;
+        self.particles.rolling_limit = state.rolling_limit;
         self.slot_count = new_count;
         scratch.slot_count_next = old_count;
         if worst_wall.0 > max_overlap {
@@ -231,13 +238,15 @@ impl GatherReport {
 fn add_second_shares(
     mut force: Vec3,
     mut torque: Vec3,
+    mut rolling: f64,
     pairs: &[u32],
     shares: &[PairToJ],
-) -> (Vec3, Vec3) {
+) -> (Vec3, Vec3, f64) {
     for &k in pairs {
         let o = &shares[k as usize];
         force -= o.force;
         torque += o.torque_j;
+        rolling += o.rolling_j;
     }
-    (force, torque)
+    (force, torque, rolling)
 }

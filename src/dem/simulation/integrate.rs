@@ -2,6 +2,7 @@
 //! displacement since the neighbour build).
 
 use super::Simulation;
+use crate::dem::contact::rolling::dry_spin;
 use crate::dem::kernel::{Motion, Sphere, fill_inverse_spins, packed_without_spin};
 use crate::dem::mesh::Vec3;
 use crate::error::{Error, Result};
@@ -43,6 +44,7 @@ impl Simulation {
                     p.omega[i],
                     &p.force[i],
                     &p.torque[i],
+                    p.rolling_limit[i],
                     p.mass[i],
                     p.radius[i],
                     h,
@@ -98,7 +100,8 @@ impl Simulation {
 }
 
 /// Opening half kick and drift of one particle, as packed records: v + F/m · h,
-/// ω + T/I · h, x + v · dt (1/|ω| for the rolling torques is left to [`fill_inverse_spins`]).
+/// ω + T/I · h less the rolling limit's share ([`spin_kick`]), x + v · dt (1/|ω| for the
+/// rolling torques is left to [`fill_inverse_spins`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn drifted(
@@ -107,15 +110,25 @@ fn drifted(
     w: Vec3,
     force: &Vec3,
     torque: &Vec3,
+    rolling_limit: f64,
     mass: f64,
     radius: f64,
     h: f64,
     dt: f64,
 ) -> (Sphere, Motion) {
     let v = v + force * (h / mass);
-    let w = w + torque * (h / (0.4 * mass * radius * radius));
+    let w = spin_kick(w, torque, rolling_limit, mass, radius, h);
     let x = x + v * dt;
     packed_without_spin(x, radius, v, mass, w)
+}
+
+/// A half kick of the spin: ω + T/I · h, then dry rolling friction of limit `rolling_limit`
+/// ([`dry_spin`]; zero under the explicit rolling models, whose torque is in `torque`: then
+/// exactly ω + T/I · h).
+#[inline(always)]
+fn spin_kick(w: Vec3, torque: &Vec3, rolling_limit: f64, mass: f64, radius: f64, h: f64) -> Vec3 {
+    let h_over_inertia = h / (0.4 * mass * radius * radius);
+    dry_spin(w + torque * h_over_inertia, rolling_limit * h_over_inertia)
 }
 
 /// The gather's second loop over particles `i0..`: closing half kick of the step into the
@@ -140,17 +153,17 @@ pub(super) fn kick_and_drift(
         &mut q.v[..n],
         &mut q.w[..n],
     );
-    let (qf, qt) = (&q.f[..n], &q.t[..n]);
+    let (qf, qt, ql) = (&q.f[..n], &q.t[..n], &q.l[..n]);
     let reference = reference.map(|r| &r[i0..i0 + n]);
     let (mut bad, mut moved2) = (usize::MAX, 0.0f64);
     for k in 0..n {
         let (s, m) = (&mut sphere[k], &mut motion[k]);
-        let (force, torque) = (&qf[k], &qt[k]);
+        let (force, torque, rolling) = (&qf[k], &qt[k], ql[k]);
         let (x, mass, r) = (s.x, m.m, s.r);
         let v = m.v + force * (h / mass);
-        let w = m.w + torque * (h / (0.4 * mass * r * r));
+        let w = spin_kick(m.w, torque, rolling, mass, r, h);
         (qx[k], qv[k], qw[k]) = (x, v, w);
-        (*s, *m) = drifted(x, v, w, force, torque, mass, r, h, dt);
+        (*s, *m) = drifted(x, v, w, force, torque, rolling, mass, r, h, dt);
         let (b, d2) = drift_check(i0 + k, &s.x, limits, reference.map(|r| &r[k]));
         bad = bad.min(b);
         moved2 = moved2.max(d2);
@@ -204,6 +217,7 @@ pub(super) struct State {
     pub(super) omega: Vec<Vec3>,
     pub(super) force: Vec<Vec3>,
     pub(super) torque: Vec<Vec3>,
+    pub(super) rolling_limit: Vec<f64>,
 }
 
 /// Consecutive particles' entries of a [`State`].
@@ -213,6 +227,7 @@ pub(super) struct StateChunk<'a> {
     pub(super) w: &'a mut [Vec3],
     pub(super) f: &'a mut [Vec3],
     pub(super) t: &'a mut [Vec3],
+    pub(super) l: &'a mut [f64],
 }
 
 impl State {
@@ -226,6 +241,7 @@ impl State {
             .zip(self.omega.par_chunks_mut(n))
             .zip(self.force.par_chunks_mut(n))
             .zip(self.torque.par_chunks_mut(n))
-            .map(|((((x, v), w), f), t)| StateChunk { x, v, w, f, t })
+            .zip(self.rolling_limit.par_chunks_mut(n))
+            .map(|(((((x, v), w), f), t), l)| StateChunk { x, v, w, f, t, l })
     }
 }

@@ -288,6 +288,21 @@ impl Simulation {
         &self.config
     }
 
+    /// Chooses the rolling model of the coming steps (see [`RollingModel`]): a pass may apply
+    /// rolling friction as dry friction on a bed prepared with the explicit torque. Forces are
+    /// evaluated afresh (the limits of the implicit model come with them).
+    pub fn set_rolling_model(&mut self, model: RollingModel) {
+        if model == self.config.rolling_model {
+            return;
+        }
+        self.config.rolling_model = model;
+        self.forces_valid = false;
+        self.scratch.predicted = None;
+        self.particles.rolling_limit.fill(0.0);
+        // Another law changes the constant forces of sleeping pairs.
+        self.wake_all();
+    }
+
     /// Sets the time step, s (a pass may step finer than the bed was prepared with); checked
     /// against the Rayleigh step like the initial one. Contact histories are displacements, so
     /// they carry over.
@@ -510,6 +525,12 @@ impl Simulation {
         if let Some(s) = &self.sleep {
             s.state.frozen.iter().for_each(&mut add);
             h.bytes(&s.state.status);
+        }
+        // Only under implicit rolling, so that a run under the explicit models hashes as before.
+        if self.config.rolling_model.is_implicit() {
+            p.rolling_limit
+                .iter()
+                .for_each(|l| h.bytes(&l.to_le_bytes()));
         }
         h.value()
     }

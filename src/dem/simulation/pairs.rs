@@ -3,7 +3,7 @@
 
 use super::Simulation;
 use crate::dem::contact::{LawConstants, PairFactors, mindlin::TangentialModel};
-use crate::dem::kernel::{PairKernel, PairToJ};
+use crate::dem::kernel::{PairKernel, PairToJ, RowOutputs};
 use crate::error::{Error, Result};
 
 impl Simulation {
@@ -51,6 +51,9 @@ impl Simulation {
         // sharing and no allocation.
         let mut out_force = std::mem::take(&mut self.particles.force);
         let mut out_torque = std::mem::take(&mut self.particles.torque);
+        // Rolling limits per particle only under implicit rolling (zeros otherwise, untouched).
+        let mut out_rolling = std::mem::take(&mut self.particles.rolling_limit);
+        let implicit = rolling_model.is_implicit();
         let p = &self.particles;
         let view = nl.kernel_view();
         let ctx = PairKernel {
@@ -90,16 +93,17 @@ impl Simulation {
             None => ctx,
         };
         let n = p.len();
-        let worst = ctx.rows(
-            0,
-            n,
-            view.history,
-            &mut scratch.shares,
-            &mut out_force,
-            &mut out_torque,
-        );
+        let outputs = RowOutputs {
+            history: view.history,
+            shares: &mut scratch.shares,
+            force: &mut out_force,
+            torque: &mut out_torque,
+            rolling: if implicit { &mut out_rolling } else { &mut [] },
+        };
+        let worst = ctx.rows(0, n, outputs);
         self.particles.force = out_force;
         self.particles.torque = out_torque;
+        self.particles.rolling_limit = out_rolling;
         let p = &self.particles;
         if worst.0 > self.config.max_overlap_fraction {
             let (i, j) = (nl.pair_i[worst.1] as usize, nl.pair_j[worst.1] as usize);

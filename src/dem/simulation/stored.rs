@@ -8,7 +8,9 @@
 //! Format 1 (sessions up to 12): the struct itself, with a dead per-pair output vector.
 //! Format 2: the same without it. Format 3: the settings gain the rolling model (formats 1
 //! and 2 read as EDEM's own-spin model, the only one they had). Format 4: sleeping particles
-//! (settings and state; formats 1–3 read as without them).
+//! (settings and state; formats 1–3 read as without them). Format 5: each particle's rolling
+//! limit, the implicit rolling model's (formats 1–4 read as zero, right for the explicit
+//! models they had).
 
 use super::{Scratch, Simulation, WallSlot};
 use crate::dem::checkpoint;
@@ -22,7 +24,7 @@ use crate::dem::sleep::Sleep;
 use crate::dem::surface::{MovingMesh, PlaneWall};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-/// Format 4 (the newest), as written (borrowing the state: a bed is large).
+/// Format 5 (the newest), as written (borrowing the state: a bed is large).
 #[derive(Serialize)]
 struct RecordRef<'a> {
     config: &'a SimConfig,
@@ -37,6 +39,7 @@ struct RecordRef<'a> {
     slots: &'a [[WallSlot; WALL_SLOTS]],
     forces_valid: bool,
     sleep: &'a Option<Sleep>,
+    rolling_limit: &'a [f64],
 }
 
 /// The settings as formats 1 and 2 stored them.
@@ -115,9 +118,9 @@ struct RecordV3 {
     forces_valid: bool,
 }
 
-impl From<RecordV3> for Record {
+impl From<RecordV3> for RecordV4 {
     fn from(r: RecordV3) -> Self {
-        Record {
+        RecordV4 {
             config: r.config,
             materials: r.materials,
             particles: r.particles,
@@ -134,7 +137,45 @@ impl From<RecordV3> for Record {
     }
 }
 
-/// Format 4 (the newest), as read.
+/// Format 4, as read.
+#[derive(Deserialize)]
+struct RecordV4 {
+    config: SimConfig,
+    materials: MaterialSet,
+    particles: Particles,
+    walls: Vec<PlaneWall>,
+    meshes: Vec<MovingMesh>,
+    time: f64,
+    step_count: u64,
+    neighbors: NeighborList,
+    slot_count: Vec<u8>,
+    slots: Vec<[WallSlot; WALL_SLOTS]>,
+    forces_valid: bool,
+    sleep: Option<Sleep>,
+}
+
+impl From<RecordV4> for Record {
+    fn from(r: RecordV4) -> Self {
+        let n = r.particles.len();
+        Record {
+            config: r.config,
+            materials: r.materials,
+            particles: r.particles,
+            walls: r.walls,
+            meshes: r.meshes,
+            time: r.time,
+            step_count: r.step_count,
+            neighbors: r.neighbors,
+            slot_count: r.slot_count,
+            slots: r.slots,
+            forces_valid: r.forces_valid,
+            sleep: r.sleep,
+            rolling_limit: vec![0.0; n],
+        }
+    }
+}
+
+/// Format 5 (the newest), as read.
 #[derive(Deserialize)]
 struct Record {
     config: SimConfig,
@@ -149,6 +190,7 @@ struct Record {
     slots: Vec<[WallSlot; WALL_SLOTS]>,
     forces_valid: bool,
     sleep: Option<Sleep>,
+    rolling_limit: Vec<f64>,
 }
 
 /// Format 1: format 2 with `pair_out`, a per-pair output kept empty since format 1 was
@@ -199,10 +241,14 @@ impl From<RecordV1> for RecordV2 {
 
 impl From<Record> for Simulation {
     fn from(r: Record) -> Self {
+        let mut particles = r.particles;
+        // Stored beside the particles (their serialised form has no such column).
+        particles.rolling_limit = r.rolling_limit;
+        particles.rolling_limit.resize(particles.len(), 0.0);
         Simulation {
             config: r.config,
             materials: r.materials,
-            particles: r.particles,
+            particles,
             walls: r.walls,
             meshes: r.meshes,
             time: r.time,
@@ -233,6 +279,7 @@ impl Serialize for Simulation {
             slots: &self.slots,
             forces_valid: self.forces_valid,
             sleep: &self.sleep,
+            rolling_limit: &self.particles.rolling_limit,
         }
         .serialize(s)
     }
@@ -242,9 +289,13 @@ impl<'de> Deserialize<'de> for Simulation {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let record = match checkpoint::reading_version() {
             // Each older record converts to the next: a new format adds one conversion.
-            1 => Record::from(RecordV3::from(RecordV2::from(RecordV1::deserialize(d)?))),
-            2 => RecordV3::from(RecordV2::deserialize(d)?).into(),
-            3 => RecordV3::deserialize(d)?.into(),
+            1 => {
+                let v3 = RecordV3::from(RecordV2::from(RecordV1::deserialize(d)?));
+                Record::from(RecordV4::from(v3))
+            }
+            2 => RecordV4::from(RecordV3::from(RecordV2::deserialize(d)?)).into(),
+            3 => RecordV4::from(RecordV3::deserialize(d)?).into(),
+            4 => RecordV4::deserialize(d)?.into(),
             _ => Record::deserialize(d)?,
         };
         Ok(record.into())
@@ -316,7 +367,29 @@ mod tests {
         forces_valid: bool,
     }
 
+    /// Format 4 as it was written (format 3 with sleeping particles).
+    #[derive(Serialize)]
+    struct WriteV4<'a> {
+        config: &'a SimConfig,
+        materials: &'a MaterialSet,
+        particles: &'a Particles,
+        walls: &'a [PlaneWall],
+        meshes: &'a [MovingMesh],
+        time: f64,
+        step_count: u64,
+        neighbors: &'a NeighborList,
+        slot_count: &'a [u8],
+        slots: &'a [[WallSlot; WALL_SLOTS]],
+        forces_valid: bool,
+        sleep: &'a Option<Sleep>,
+    }
+
     fn small_system() -> Simulation {
+        small_system_with(RollingModel::OwnSpin, 0.0051)
+    }
+
+    /// Eight grains `spacing` apart (m; radius 2.5 mm) above a floor, 50 steps on.
+    fn small_system_with(rolling_model: RollingModel, spacing: f64) -> Simulation {
         let set = crate::dem::material::test_soil(PairCoefficients {
             restitution: 0.5,
             static_friction: 0.5,
@@ -329,12 +402,16 @@ mod tests {
             Vec3::new(-0.1, -0.1, -0.1),
             Vec3::new(0.1, 0.1, 0.1),
         );
+        let config = SimConfig {
+            rolling_model,
+            ..config
+        };
         let mut sim = Simulation::new(config, set).unwrap();
         for k in 0..8 {
             let x = Vec3::new(
-                0.0051 * (k % 2) as f64,
-                0.0051 * (k / 2 % 2) as f64,
-                0.0051 * (k / 4) as f64,
+                spacing * (k % 2) as f64,
+                spacing * (k / 2 % 2) as f64,
+                spacing * (k / 4) as f64,
             );
             sim.add_particle(x, 0.0025, 0, k).unwrap();
         }
@@ -347,11 +424,12 @@ mod tests {
     fn files_of_every_format_read_back_and_run_on_bit_for_bit() {
         let sim = small_system();
         let dir = std::env::temp_dir().join(format!("subsoil-stored-{}", std::process::id()));
-        let (v1, v2, v3, v4) = (
+        let (v1, v2, v3, v4, v5) = (
             dir.join("v1.state"),
             dir.join("v2.state"),
             dir.join("v3.state"),
             dir.join("v4.state"),
+            dir.join("v5.state"),
         );
         let c = &sim.config;
         let config = || ConfigV2 {
@@ -405,8 +483,23 @@ mod tests {
             forces_valid: sim.forces_valid,
         };
         checkpoint::save_state_as(&third, &v3, 3).unwrap();
-        sim.save_checkpoint(&v4).unwrap();
-        let mut runs: Vec<Simulation> = [&v1, &v2, &v3, &v4]
+        let fourth = WriteV4 {
+            config: &sim.config,
+            materials: &sim.materials,
+            particles: &sim.particles,
+            walls: &sim.walls,
+            meshes: &sim.meshes,
+            time: sim.time,
+            step_count: sim.step_count,
+            neighbors: &sim.neighbors,
+            slot_count: &sim.slot_count,
+            slots: &sim.slots,
+            forces_valid: sim.forces_valid,
+            sleep: &sim.sleep,
+        };
+        checkpoint::save_state_as(&fourth, &v4, 4).unwrap();
+        sim.save_checkpoint(&v5).unwrap();
+        let mut runs: Vec<Simulation> = [&v1, &v2, &v3, &v4, &v5]
             .iter()
             .map(|p| Simulation::load_checkpoint(p).unwrap())
             .collect();
@@ -425,5 +518,29 @@ mod tests {
             );
         }
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn implicit_rolling_restarts_bit_for_bit_with_its_limits_stored() {
+        // Touching grains (4.99 mm apart), so that the contacts give limits.
+        let sim = small_system_with(RollingModel::OwnSpinImplicit, 0.00499);
+        assert!(
+            sim.particles.rolling_limit.iter().any(|&l| l > 0.0),
+            "the touching grains have rolling limits"
+        );
+        let path =
+            std::env::temp_dir().join(format!("subsoil-implicit-{}.state", std::process::id()));
+        sim.save_checkpoint(&path).unwrap();
+        let mut restored = Simulation::load_checkpoint(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(
+            restored.particles.rolling_limit,
+            sim.particles.rolling_limit
+        );
+        assert_eq!(restored.state_hash(), sim.state_hash());
+        let mut reference = sim.clone();
+        reference.run(50).unwrap();
+        restored.run(50).unwrap();
+        assert_eq!(restored.state_hash(), reference.state_hash());
     }
 }

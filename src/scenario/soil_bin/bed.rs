@@ -106,7 +106,9 @@ pub fn prepared_bed(
         match Bed::load(&path) {
             // The soil file's contents count too: an edited material makes another bed.
             Ok(mut bed)
-                if bed.spec.preset.same_bed(&spec.preset) && bed.model == bed_model(spec)? =>
+                if bed.spec.preset.same_bed(&spec.preset)
+                    && bed.sim.config().rolling_model == spec.rolling_model
+                    && bed.model == bed_model(spec)? =>
             {
                 // The pass settings are not stored with a bed: the bin file's hold. A preset
                 // that only changes the pass may use another's bed (a link to its file):
@@ -114,6 +116,8 @@ pub fn prepared_bed(
                 bed.spec.name = spec.name.clone();
                 bed.spec.sleep = spec.sleep;
                 bed.spec.pass_time_step_fraction = spec.pass_time_step_fraction;
+                bed.spec.pass_rolling_model = spec.pass_rolling_model;
+                bed.spec.rolling_model = spec.rolling_model;
                 bed.spec.active_window = spec.active_window;
                 return Ok(bed);
             }
@@ -194,6 +198,7 @@ pub fn prepare_bed(
     let mut cfg = SimConfig::new(dt, 0.25 * rmin, lo, hi);
     // Raining particles and tool impacts reach a few m/s; 10 % still catches a blow-up at once.
     cfg.max_overlap_fraction = 0.10;
+    cfg.rolling_model = spec.rolling_model;
     let mut sim = Simulation::new(cfg, set.clone())?;
     let steel = model.steel_index();
     let floor_z = -depth;
@@ -222,7 +227,11 @@ pub fn prepare_bed(
     let mut layers_done = 0;
     if let Some(path) = checkpoint.filter(|p| p.exists()) {
         match checkpoint::load_state::<PartialBed>(path) {
-            Ok(p) if p.preset == spec.preset && p.seed == seed => {
+            Ok(p)
+                if p.preset == spec.preset
+                    && p.seed == seed
+                    && p.sim.config().rolling_model == spec.rolling_model =>
+            {
                 observer.observe(Event::Note(format!(
                     "resuming the bed from {} ({} of {} layers done)",
                     path.display(),

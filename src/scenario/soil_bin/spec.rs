@@ -2,6 +2,7 @@
 //! time step and output intervals per preset. Millimetres in the file, metres in code.
 
 use crate::dem::SleepSettings;
+use crate::dem::contact::rolling::RollingModel;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -76,6 +77,16 @@ pub struct PresetEntry {
     /// bed's `time_step_fraction` (the bed is prepared with that); absent: the bed's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pass_time_step_fraction: Option<f64>,
+    /// How rolling friction is applied in the bed and its passes: `own_spin` (the explicit
+    /// torque) when absent, `own_spin_implicit` as dry friction, which holds a grain at any
+    /// step (`docs/physics.md#rolling-friction`). A bed value, but kept out of [`BinPreset`]:
+    /// the bed's simulation stores it, and the bed file's format stays.
+    #[serde(default, skip_serializing_if = "RollingModel::is_default")]
+    pub rolling_model: RollingModel,
+    /// Rolling model of a tool pass when it differs from the bed's `rolling_model` (a pass
+    /// on a bed prepared with the other); absent: the bed's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pass_rolling_model: Option<RollingModel>,
     /// A frozen far field during a tool pass (issue 21's active window); absent: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub active_window: Option<ActiveWindow>,
@@ -124,6 +135,8 @@ impl<'de> Deserialize<'de> for PresetEntry {
         }
         let sleep = take(&mut map, "sleep")?;
         let pass_time_step_fraction = take(&mut map, "pass_time_step_fraction")?;
+        let pass_rolling_model = take(&mut map, "pass_rolling_model")?;
+        let rolling_model = take(&mut map, "rolling_model")?.unwrap_or_default();
         let active_window = take(&mut map, "active_window")?;
         let preset =
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
@@ -131,6 +144,8 @@ impl<'de> Deserialize<'de> for PresetEntry {
             preset,
             sleep,
             pass_time_step_fraction,
+            rolling_model,
+            pass_rolling_model,
             active_window,
         })
     }
@@ -151,6 +166,13 @@ pub struct BinSpec {
     /// A tool pass's own time-step fraction (not stored with a bed; see [`PresetEntry`]).
     #[serde(skip)]
     pub pass_time_step_fraction: Option<f64>,
+    /// A tool pass's own rolling model (not stored with a bed; see [`PresetEntry`]).
+    #[serde(skip)]
+    pub pass_rolling_model: Option<RollingModel>,
+    /// The bed's rolling model (not stored with the preset values: the bed's simulation
+    /// holds it; see [`PresetEntry`]).
+    #[serde(skip)]
+    pub rolling_model: RollingModel,
     /// A tool pass's frozen far field (not stored with a bed; see [`PresetEntry`]).
     #[serde(skip)]
     pub active_window: Option<ActiveWindow>,
@@ -197,6 +219,8 @@ impl BinSpec {
             preset,
             sleep,
             pass_time_step_fraction,
+            rolling_model,
+            pass_rolling_model,
             active_window,
         } = entry;
         if let Some(s) = &sleep {
@@ -220,6 +244,8 @@ impl BinSpec {
             preset,
             sleep,
             pass_time_step_fraction,
+            pass_rolling_model,
+            rolling_model,
             active_window,
         };
         spec.validate(&path.display().to_string())?;

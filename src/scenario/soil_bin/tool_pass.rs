@@ -257,6 +257,15 @@ pub fn pass_inputs(
         h.bytes(b"pass_time_step_fraction");
         h.f64(f);
     }
+    // The pass's rolling model (its own or the bed's), unless the default explicit torque.
+    let rolling = bed
+        .spec
+        .pass_rolling_model
+        .unwrap_or(bed.sim.config().rolling_model);
+    if !rolling.is_default() {
+        h.bytes(b"rolling_model");
+        h.bytes(&[rolling as u8]);
+    }
     PassKey(format!("{:016x}", h.value()))
 }
 
@@ -451,6 +460,9 @@ pub fn run_tool_pass(
                 // The bed's own step scaled: both are fractions of the same Rayleigh step.
                 let dt = bed.sim.config().time_step * f / bed.spec.preset.time_step_fraction;
                 sim.set_time_step(dt)?;
+            }
+            if let Some(m) = bed.spec.pass_rolling_model {
+                sim.set_rolling_model(m);
             }
             sim.set_sleep(bed.spec.sleep)?;
             let n_tri = mesh.len();
