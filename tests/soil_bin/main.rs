@@ -7,6 +7,7 @@ mod design_search;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
+use subsoil::dem::contact::rolling::RollingModel;
 use subsoil::dem::mesh::{TriMesh, Vec3};
 use subsoil::design::{ToolPart, build_tool, load_design};
 use subsoil::scenario::soil_bin::bed::{Bed, layer_of, prepared_bed};
@@ -312,6 +313,37 @@ fn a_pass_may_step_finer_than_its_bed() {
         .unwrap()
         .to_string();
     assert!(e.contains("time_step"), "{e}");
+}
+
+#[test]
+fn a_pass_may_apply_rolling_friction_as_dry_friction_on_an_explicit_bed() {
+    // `pass_rolling_model` (issue 20): the bed as prepared, the pass's rolling friction as dry
+    // friction: its own cache key, the same steps, and a soil no weaker (grains that the
+    // explicit torque lets creep are held; here within 1 %, the bound allows this small bed's scatter).
+    let mesh = plate(0.1, 0.06);
+    let explicit = pass(&mesh, 0.06, 5.0);
+    let mut dry = bed().clone();
+    dry.spec.pass_rolling_model = Some(RollingModel::OwnSpinImplicit);
+    assert_ne!(
+        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(&dry, "plate", &mesh, 0.06, 5.0),
+        "a pass under another rolling model must not reuse one under the bed's"
+    );
+    // Naming the bed's own model changes nothing, the key included.
+    let mut same = bed().clone();
+    same.spec.pass_rolling_model = Some(RollingModel::OwnSpin);
+    assert_eq!(
+        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(&same, "plate", &mesh, 0.06, 5.0)
+    );
+    let r = pass_on(&dry, &mesh, &[], 0.06, 5.0).unwrap();
+    assert_eq!(r.result.steps, explicit.result.steps);
+    let ratio = r.result.draft_n / explicit.result.draft_n;
+    eprintln!(
+        "draft dry {:.1} N, explicit {:.1} N",
+        r.result.draft_n, explicit.result.draft_n
+    );
+    assert!((0.9..2.0).contains(&ratio), "draft dry/explicit {ratio}");
 }
 
 #[test]

@@ -424,6 +424,24 @@ mod tests {
     }
 
     #[test]
+    fn the_rolling_models_sit_beside_the_bed_values() {
+        let plain = load(&file_with("")).unwrap();
+        assert_eq!(plain.rolling_model, RollingModel::OwnSpin);
+        assert_eq!(plain.pass_rolling_model, None);
+        let dry = load(&file_with(
+            r#""rolling_model": "own_spin_implicit", "pass_rolling_model": "own_spin","#,
+        ))
+        .unwrap();
+        assert_eq!(dry.rolling_model, RollingModel::OwnSpinImplicit);
+        assert_eq!(dry.pass_rolling_model, Some(RollingModel::OwnSpin));
+        // The stored preset values (and so a bed file's format) do not change; the bed's
+        // simulation carries its model, which `prepared_bed` compares.
+        assert_eq!(dry.preset, plain.preset);
+        let bad = load(&file_with(r#""rolling_model": "sticky","#)).unwrap_err();
+        assert!(bad.to_string().contains("rolling_model"), "{bad}");
+    }
+
+    #[test]
     fn pass_time_step_and_active_window_are_pass_settings_checked_on_load() {
         let plain = load(&file_with("")).unwrap();
         let both = load(&file_with(
