@@ -355,22 +355,18 @@ fn the_rolling_model_changes_the_torques_only() {
         let Some(own) = pair_scalar(&q, dt) else {
             continue;
         };
-        let relative = LawConstants {
-            rolling: RollingModel::Relative,
-            ..q.law
+        // The pair under another rolling model: the same force and spring, bit for bit.
+        let under = |rolling: RollingModel| {
+            let law = LawConstants { rolling, ..q.law };
+            let r = pair_scalar(&PairInput { law, ..q }, dt).expect("in range");
+            assert_eq!(own.force.map(f64::to_bits), r.force.map(f64::to_bits));
+            assert_eq!(own.history.map(f64::to_bits), r.history.map(f64::to_bits));
+            r
         };
-        let rel = pair_scalar(&PairInput { law: relative, ..q }, dt).expect("in range");
-        assert_eq!(own.force.map(f64::to_bits), rel.force.map(f64::to_bits));
-        assert_eq!(own.history.map(f64::to_bits), rel.history.map(f64::to_bits));
-        // Implicit: the same force and spring, the torque without its rolling part, whose
-        // magnitude μ_r F_n R becomes each particle's limit.
-        let implicit = LawConstants {
-            rolling: RollingModel::OwnSpinImplicit,
-            ..q.law
-        };
-        let imp = pair_scalar(&PairInput { law: implicit, ..q }, dt).expect("in range");
-        assert_eq!(own.force.map(f64::to_bits), imp.force.map(f64::to_bits));
-        assert_eq!(own.history.map(f64::to_bits), imp.history.map(f64::to_bits));
+        let rel = under(RollingModel::Relative);
+        // Implicit: the torque without its rolling part, whose magnitude μ_r F_n R becomes
+        // each particle's limit.
+        let imp = under(RollingModel::OwnSpinImplicit);
         let (rolling_i, rolling_j) = (own.torque_i - imp.torque_i, own.torque_j - imp.torque_j);
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1e-30);
         assert!(
