@@ -530,6 +530,8 @@ impl PairKernel<'_> {
         // Torques cut to the forces' length: one bounds check serves both.
         let rows = out.force.len();
         let (out_force, out_torque) = (&mut *out.force, &mut out.torque[..rows]);
+        // Rolling limits only under implicit rolling (the slice is empty otherwise).
+        let implicit = !out.rolling.is_empty();
         for k in 0..n {
             let kl = b.pair[k] as usize;
             let row = b.row[k] as usize;
@@ -542,8 +544,6 @@ impl PairKernel<'_> {
                 out_force[row] += force;
                 out_torque[row] += get3(&b.out.torque_i, k);
                 out.history[kl] = get3(&b.out.history, k);
-                // Rolling limits only under implicit rolling (the slice is empty otherwise).
-                let implicit = !out.rolling.is_empty();
                 let rolling_j = if implicit { b.out.rolling_j[k] } else { 0.0 };
                 if implicit {
                     out.rolling[row] += b.out.rolling_i[k];
