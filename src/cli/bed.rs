@@ -14,9 +14,9 @@ pub struct BedArgs {
     /// Bin definition.
     #[arg(long, default_value = "calibration/soil_bin.json")]
     pub bin: PathBuf,
-    /// Seed of the particle placement.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// Seed of the particle placement [default: 1].
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Soil model to fill the bin with instead of the preset's (e.g. a file written by
     /// `subsoil calibrate`); the bed and results go under `<preset>+<file stem>`.
     #[arg(long)]
@@ -29,8 +29,20 @@ pub struct BedArgs {
     pub json: bool,
 }
 
+impl BedArgs {
+    /// The seed asked for, 1 when none was.
+    pub fn seed(&self) -> u64 {
+        self.seed.unwrap_or(1)
+    }
+}
+
 /// Loads the preset and returns its (cached or freshly prepared) bed, with a progress bar.
 pub fn bed_for(a: &BedArgs) -> anyhow::Result<Bed> {
+    bed_for_seed(a, a.seed())
+}
+
+/// [`bed_for`] with the bed of `seed`.
+pub fn bed_for_seed(a: &BedArgs, seed: u64) -> anyhow::Result<Bed> {
     super::note_source(&a.bin);
     let mut spec = BinSpec::load(&a.bin, &a.preset)?;
     super::note_source(&spec.soil_model_path);
@@ -39,8 +51,8 @@ pub fn bed_for(a: &BedArgs) -> anyhow::Result<Bed> {
         eprintln!("soil model {} (preset {})", soil.display(), spec.name);
     }
     let pb = super::progress_bar(1000, "‰ of the stage");
-    pb.set_message(format!("preparing the {} bed (seed {})", a.preset, a.seed));
-    let bed = prepared_bed(&spec, a.seed, &a.beds, |e: Event| super::log_event(&pb, &e))
+    pb.set_message(format!("preparing the {} bed (seed {seed})", a.preset));
+    let bed = prepared_bed(&spec, seed, &a.beds, |e: Event| super::log_event(&pb, &e))
         .with_context(|| format!("preparing the {} bed", a.preset))?;
     pb.finish_and_clear();
     Ok(bed)
@@ -50,20 +62,20 @@ pub fn run(a: BedArgs) -> anyhow::Result<()> {
     let bed = bed_for(&a)?;
     if a.json {
         let doc = serde_json::json!({
-            "preset": a.preset, "seed": a.seed, "particles": bed.sim.particles().len(),
+            "preset": a.preset, "seed": a.seed(), "particles": bed.sim.particles().len(),
             "bed_depth_m": bed.bed_depth_m, "settle_time_s": bed.settle_time_s, "layers": bed.layers,
-            "path": Bed::cache_path(&a.beds, &bed.spec.name, a.seed),
+            "path": Bed::cache_path(&a.beds, &bed.spec.name, a.seed()),
         });
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!(
             "bed {} (seed {}): {} particles, depth {:.0} mm, settled {:.2} s, saved to {}",
             bed.spec.name,
-            a.seed,
+            a.seed(),
             bed.sim.particles().len(),
             bed.bed_depth_m * 1e3,
             bed.settle_time_s,
-            Bed::cache_path(&a.beds, &bed.spec.name, a.seed).display()
+            Bed::cache_path(&a.beds, &bed.spec.name, a.seed()).display()
         );
         println!(
             "{:<14} {:>9} {:>16} {:>14} {:>14}",

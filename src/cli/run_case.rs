@@ -63,7 +63,7 @@ pub fn run(a: RunCaseArgs) -> anyhow::Result<()> {
         let bed = bed_for(&BedArgs {
             preset: case.preset.clone(),
             bin: case.bin.clone(),
-            seed: case.seed,
+            seed: Some(case.seed),
             soil: case.soil.clone(),
             beds: case.beds.clone(),
             json: false,

@@ -1,6 +1,6 @@
 //! `subsoil till` (one design at one speed) and `subsoil compare` (the study's comparison).
 
-use super::bed::{BedArgs, bed_for};
+use super::bed::{BedArgs, bed_for, bed_for_seed};
 use super::executor::ExecutorArgs;
 use super::run_case::{PASS_FORMAT, PassCase};
 use anyhow::Context;
@@ -13,7 +13,7 @@ use subsoil::scenario::soil_bin::outputs::{
     FinishedCase, VtkSeriesWriter, finished_case, read_forces_csv, write_particles,
     write_till_outputs,
 };
-use subsoil::scenario::soil_bin::tool_pass::{PassEvent, TillResult, pass_inputs, run_tool_pass};
+use subsoil::scenario::soil_bin::tool_pass::{PassEvent, TillResult, pass_identity, run_tool_pass};
 
 #[derive(clap::Args, Debug)]
 pub struct TillArgs {
@@ -47,7 +47,7 @@ pub fn run_case(
 ) -> anyhow::Result<TillResult> {
     let design = load_design(design_path)?;
     let (mesh, parts) = build_tool(&design)?;
-    let inputs = pass_inputs(
+    let inputs = pass_identity(
         bed,
         design.name(),
         &mesh,
@@ -135,6 +135,17 @@ fn default_case_dir(root: &Path, design: &str, speed: f64) -> PathBuf {
     root.join(format!("{}-{}", design.to_lowercase(), speed))
 }
 
+/// A comparison's case folder: `<design>-<speed>` on bed seed 1, `<design>-<speed>-seed<n>`
+/// on another.
+fn compare_case_dir(root: &Path, design: &str, speed: f64, seed: u64) -> PathBuf {
+    let dir = default_case_dir(root, design, speed);
+    if seed == 1 {
+        dir
+    } else {
+        PathBuf::from(format!("{}-seed{seed}", dir.display()))
+    }
+}
+
 pub fn run(a: TillArgs) -> anyhow::Result<()> {
     if !(a.speed_kmh.is_finite() && a.speed_kmh > 0.0) {
         anyhow::bail!("--speed-kmh must be > 0 (got {})", a.speed_kmh);
@@ -206,6 +217,10 @@ pub struct CompareArgs {
     speeds_kmh: Vec<f64>,
     #[command(flatten)]
     bed: BedArgs,
+    /// Replicate beds: every design and speed is pulled through the bed of each seed
+    /// (default: the preset's `bed_seeds`, else --seed).
+    #[arg(long, value_delimiter = ',', conflicts_with = "seed")]
+    seeds: Option<Vec<u64>>,
     /// Output folder (default results/compare/<preset>).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -240,31 +255,38 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
             "--force with --executor slurm: remove the case folders to be recomputed instead"
         );
     }
-    let bed = bed_for(&a.bed)?;
+    let seeds = compare_seeds(&a)?;
+    let beds = seeds
+        .iter()
+        .map(|&seed| bed_for_seed(&a.bed, seed))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let bed = &beds[0];
     let root = a
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("results/compare").join(&bed.spec.name));
     if let Executor::Slurm(slurm) = &executor {
         // The unfinished passes as one job array; then the loop below reuses every case.
-        submit_passes(slurm, &a, &bed, &designs, &root)?;
+        submit_passes(slurm, &a, &beds, &designs, &root)?;
     }
     let mut cases = Vec::new();
     let mut series = Vec::new();
-    for (path, d) in &designs {
-        for &speed in &a.speeds_kmh {
-            let dir = default_case_dir(&root, d.name(), speed);
-            let r = run_case(&bed, path, speed, &dir, a.vtk, a.force)?;
-            if !a.bed.json {
-                print_result(&r);
+    for bed in &beds {
+        for (path, d) in &designs {
+            for &speed in &a.speeds_kmh {
+                let dir = compare_case_dir(&root, d.name(), speed, bed.seed);
+                let r = run_case(bed, path, speed, &dir, a.vtk, a.force)?;
+                if !a.bed.json {
+                    print_result(&r);
+                }
+                cases.push(r);
+                // Every finished case keeps its records; they pair the designs on each bed.
+                let forces = dir.join("forces.csv");
+                series.push(
+                    read_forces_csv(&forces)
+                        .with_context(|| format!("reading {}", forces.display()))?,
+                );
             }
-            cases.push(r);
-            // Every finished case keeps its records; they pair the designs on the shared bed.
-            let forces = dir.join("forces.csv");
-            series.push(
-                read_forces_csv(&forces)
-                    .with_context(|| format!("reading {}", forces.display()))?,
-            );
         }
     }
     let wall_s = started.elapsed().as_secs_f64();
@@ -290,13 +312,32 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The beds a comparison runs on: `--seeds`, else `--seed`, else the preset's `bed_seeds`,
+/// else seed 1.
+fn compare_seeds(a: &CompareArgs) -> anyhow::Result<Vec<u64>> {
+    if let Some(seeds) = &a.seeds {
+        let mut sorted = seeds.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        if seeds.is_empty() || sorted.len() != seeds.len() {
+            anyhow::bail!("--seeds {seeds:?}: give one or more distinct seeds");
+        }
+        return Ok(seeds.clone());
+    }
+    if let Some(seed) = a.bed.seed {
+        return Ok(vec![seed]);
+    }
+    let spec = subsoil::scenario::soil_bin::spec::BinSpec::load(&a.bed.bin, &a.bed.preset)?;
+    Ok(spec.bed_seeds.unwrap_or_else(|| vec![1]))
+}
+
 /// The passes of `compare` not finished in `root` as one Slurm job array of `run-case`
 /// ([`PassCase`]); returns when each has its `summary.json` (or an error naming the ones that
 /// kept failing).
 fn submit_passes(
     slurm: &SlurmExecutor,
     a: &CompareArgs,
-    bed: &Bed,
+    beds: &[Bed],
     designs: &[(PathBuf, Design)],
     root: &Path,
 ) -> anyhow::Result<()> {
@@ -304,36 +345,41 @@ fn submit_passes(
     let work = slurm.work_dir(root);
     let mut pending = Vec::new();
     let mut finished_when = HashMap::new();
-    for (path, d) in designs {
-        let mesh = build_mesh(d)?;
-        for &speed in &a.speeds_kmh {
-            let dir = default_case_dir(root, d.name(), speed);
-            let inputs = pass_inputs(bed, d.name(), &mesh, d.working_depth_m(), speed);
-            if matches!(finished_case(&dir, &inputs), FinishedCase::Reusable { .. }) {
-                continue;
+    for bed in beds {
+        for (path, d) in designs {
+            let mesh = build_mesh(d)?;
+            for &speed in &a.speeds_kmh {
+                let dir = compare_case_dir(root, d.name(), speed, bed.seed);
+                let inputs = pass_identity(bed, d.name(), &mesh, d.working_depth_m(), speed);
+                if matches!(finished_case(&dir, &inputs), FinishedCase::Reusable { .. }) {
+                    continue;
+                }
+                let id = dir
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let case_path = work.join("cases").join(format!("{id}.json"));
+                write_json_atomic(
+                    &case_path,
+                    &PassCase {
+                        format: PASS_FORMAT.into(),
+                        bin: abs(&a.bed.bin),
+                        preset: a.bed.preset.clone(),
+                        seed: bed.seed,
+                        soil: a.bed.soil.as_deref().map(abs),
+                        beds: abs(&a.bed.beds),
+                        design: abs(path),
+                        speed_kmh: speed,
+                        out: abs(&dir),
+                        vtk: a.vtk,
+                    },
+                )?;
+                pending.push(PendingCase {
+                    id: id.clone(),
+                    path: case_path,
+                });
+                finished_when.insert(id, (dir, inputs));
             }
-            let id = format!("{}-{speed}", d.name().to_lowercase());
-            let case_path = work.join("cases").join(format!("{id}.json"));
-            write_json_atomic(
-                &case_path,
-                &PassCase {
-                    format: PASS_FORMAT.into(),
-                    bin: abs(&a.bed.bin),
-                    preset: a.bed.preset.clone(),
-                    seed: a.bed.seed,
-                    soil: a.bed.soil.as_deref().map(abs),
-                    beds: abs(&a.bed.beds),
-                    design: abs(path),
-                    speed_kmh: speed,
-                    out: abs(&dir),
-                    vtk: a.vtk,
-                },
-            )?;
-            pending.push(PendingCase {
-                id: id.clone(),
-                path: case_path,
-            });
-            finished_when.insert(id, (dir, inputs));
         }
     }
     if pending.is_empty() {

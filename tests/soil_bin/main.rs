@@ -16,7 +16,8 @@ use subsoil::scenario::soil_bin::outputs::{
 };
 use subsoil::scenario::soil_bin::spec::{ActiveWindow, BinSpec};
 use subsoil::scenario::soil_bin::tool_pass::{
-    PassEvent, PassKey, TillOutcome, pass_inputs, run_tool_pass,
+    PassEvent, PassIdentity, PassKey, TillOutcome, TillResult, pass_identity, pass_inputs,
+    run_tool_pass,
 };
 
 fn root() -> &'static Path {
@@ -94,6 +95,29 @@ fn a_pass_is_reused_only_for_the_same_inputs() {
         ("bed", pass_inputs(&rebuilt, "plate", &mesh, 0.06, 5.0)),
     ] {
         assert_ne!(base, other, "a changed {what} must not reuse the pass");
+    }
+    // The key is the preset's content, not its name: a preset of the same values shares the
+    // pass, one value changed (a pass setting or a bed value) does not.
+    let mut renamed = bed.clone();
+    renamed.spec.name = "tiny-copy".into();
+    renamed.spec.preset.note = "another note".into();
+    assert_eq!(base, pass_inputs(&renamed, "plate", &mesh, 0.06, 5.0));
+    let mut longer = bed.clone();
+    longer.spec.preset.max_duration_s += 0.1;
+    let mut dry = bed.clone();
+    dry.spec.pass_rolling_model = Some(RollingModel::OwnSpinImplicit);
+    let mut stepped = bed.clone();
+    stepped.spec.pass_time_step_fraction = Some(0.1);
+    for (what, other) in [
+        ("longest pass", &longer),
+        ("rolling model", &dry),
+        ("time step", &stepped),
+    ] {
+        assert_ne!(
+            base,
+            pass_inputs(other, "plate", &mesh, 0.06, 5.0),
+            "a changed {what} must not reuse the pass"
+        );
     }
 }
 
@@ -188,21 +212,61 @@ fn draft_is_zero_before_contact_positive_steady_and_rises_with_speed() {
         assert_eq!(old.draft_se_df, r.draft_se_df);
         // The folder as `till` and `compare` see it: an old summary is reused with its SE
         // refilled, a summary of other inputs is not, an empty folder holds nothing.
-        assert!(matches!(finished_case(&dir, &r.inputs), FinishedCase::None));
+        let id = pass_identity(bed(), "plate", &mesh, 0.1, r.speed_kmh);
+        assert_eq!(id.key, r.inputs);
+        assert!(matches!(finished_case(&dir, &id), FinishedCase::None));
         (old.draft_se_n, old.vertical_se_n) = (None, None);
         let summary = serde_json::to_string(&old).unwrap();
         std::fs::write(dir.join("summary.json"), summary).unwrap();
-        match finished_case(&dir, &r.inputs) {
+        match finished_case(&dir, &id) {
             FinishedCase::Reusable { result, note } => {
                 assert!(note.is_none(), "{note:?}");
                 assert_eq!(result.draft_se_n, Some(again));
             }
             other => panic!("a finished case of the same inputs: {other:?}"),
         }
+        let other_inputs = PassIdentity {
+            key: PassKey::default(),
+            legacy_key: PassKey::default(),
+            preset: id.preset.clone(),
+        };
         assert!(matches!(
-            finished_case(&dir, &PassKey::default()),
+            finished_case(&dir, &other_inputs),
             FinishedCase::Stale(_)
         ));
+        // A summary keyed the old way (by preset name) is reused under that name only, and
+        // comes back keyed by content; one of the same content under another preset's name
+        // is reused and relabelled.
+        let legacy = TillResult {
+            inputs: id.legacy_key.clone(),
+            ..r.clone()
+        };
+        let write = |t: &TillResult| {
+            std::fs::write(dir.join("summary.json"), serde_json::to_string(t).unwrap()).unwrap()
+        };
+        let stored = || -> TillResult {
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap()
+        };
+        write(&legacy);
+        let renamed = PassIdentity {
+            preset: "tiny-copy".into(),
+            ..id.clone()
+        };
+        assert!(matches!(
+            finished_case(&dir, &renamed),
+            FinishedCase::Stale(_)
+        ));
+        assert!(matches!(
+            finished_case(&dir, &id),
+            FinishedCase::Reusable { .. }
+        ));
+        assert_eq!(stored().inputs, id.key, "the old summary is upgraded");
+        match finished_case(&dir, &renamed) {
+            FinishedCase::Reusable { result, .. } => assert_eq!(result.preset, "tiny-copy"),
+            other => panic!("the same content under another name: {other:?}"),
+        }
+        assert_eq!(stored().preset, "tiny-copy");
     }
     assert!(
         fast.result.draft_n > slow.result.draft_n,

@@ -10,7 +10,7 @@
 //! - Ad, Ae, d, q, w: one value per pass, so letters only where every cell at the speed has
 //!   ≥ 2 passes (Tukey's HSD as for the draft).
 
-use super::paired::{PairedDifference, paired_differences};
+use super::paired::{PairedDifference, PooledDifference, paired_differences, pooled_over_beds};
 use super::tool_pass::{ForceSample, TillResult};
 use crate::design::ToolPart;
 use crate::error::{Error, Result};
@@ -469,6 +469,9 @@ pub fn write_comparison(
     write_paired_csv(&dir.join("paired.csv"), &paired)?;
     md.push_str(&trend_section(cases, series));
     md.push_str(&paired_section(&paired));
+    let pooled = pooled_over_beds(&paired, CONFIDENCE);
+    write_pooled_csv(&dir.join("paired_pooled.csv"), &pooled)?;
+    md.push_str(&pooled_section(&pooled));
     md.push_str(&parts_section(cases));
     md.push_str(&replication_section(&speeds, &cells, reference, &paired));
     std::fs::write(dir.join("comparison.md"), md).map_err(|e| Error::io(dir, e))?;
@@ -634,8 +637,8 @@ fn parts_section(cases: &[TillResult]) -> String {
             .collect();
         let _ = writeln!(
             rows,
-            "| {} | {} | {:.0} |{cells}",
-            c.design, c.speed_kmh, c.draft_n
+            "| {} | {} | {} | {:.0} |{cells}",
+            c.design, c.speed_kmh, c.seed, c.draft_n
         );
     }
     if rows.is_empty() {
@@ -648,7 +651,7 @@ fn parts_section(cases: &[TillResult]) -> String {
     format!(
         "\n## Draft by tool part\n\nSteady-window draft on the shank's leading edge (bevel strips), \
          the rest of the shank and the tine, each ± its batch-means SE; the parts sum to the \
-         draft.\n\n| design | speed (km/h) | draft (N) |{names}\n|---|---|---|---|---|---|\n{rows}"
+         draft.\n\n| design | speed (km/h) | bed (seed) | draft (N) |{names}\n|---|---|---|---|---|---|---|\n{rows}"
     )
 }
 
@@ -667,9 +670,10 @@ fn trend_section(cases: &[TillResult], series: &[Vec<ForceSample>]) -> String {
         };
         let _ = writeln!(
             rows,
-            "| {} | {} | {} | {:.0}–{:.0} | {} ± {:.0} | {} | {:.0} → {:.0} |",
+            "| {} | {} | {} | {} | {:.0}–{:.0} | {} ± {:.0} | {} | {:.0} → {:.0} |",
             c.design,
             c.speed_kmh,
+            c.seed,
             x.len(),
             x[0],
             x[x.len() - 1],
@@ -688,8 +692,8 @@ fn trend_section(cases: &[TillResult], series: &[Vec<ForceSample>]) -> String {
          tool's travel over each pass's steady window (its SE allows for correlated residuals, \
          `docs/statistics.md#trend`). A slope well away from zero says the draft was still \
          changing: the window mean then depends on where the window lies.\n\n\
-         | design | speed (km/h) | records | travel (mm) | slope (N per 100 mm) | p | line, start → end (N) |\n\
-         |---|---|---|---|---|---|---|\n{rows}"
+         | design | speed (km/h) | bed (seed) | records | travel (mm) | slope (N per 100 mm) | p | \
+         line, start → end (N) |\n|---|---|---|---|---|---|---|---|\n{rows}"
     )
 }
 
@@ -744,6 +748,100 @@ fn write_paired_csv(path: &Path, paired: &[PairedDifference]) -> Result<()> {
     w.flush().map_err(|e| Error::io(path, e))
 }
 
+fn write_pooled_csv(path: &Path, pooled: &[PooledDifference]) -> Result<()> {
+    if pooled.is_empty() {
+        // A folder that had replicate beds before must not keep their stale table.
+        return match std::fs::remove_file(path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::io(path, e)),
+            _ => Ok(()),
+        };
+    }
+    let err = |e: csv::Error| Error::Input {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let mut w = csv::Writer::from_path(path).map_err(err)?;
+    w.write_record([
+        "design",
+        "speed_kmh",
+        "seeds",
+        "css_draft_n",
+        "difference_n",
+        "difference_se_n",
+        "difference_se_df",
+        "heterogeneity_p",
+        "comparisons",
+        "interval_lo_n",
+        "interval_hi_n",
+        "p_bonferroni",
+    ])
+    .map_err(err)?;
+    for d in pooled {
+        let seeds: Vec<String> = d.seeds.iter().map(u64::to_string).collect();
+        w.write_record([
+            d.design.clone(),
+            d.speed_kmh.to_string(),
+            seeds.join(" "),
+            format!("{:.3}", d.reference_n),
+            format!("{:.3}", d.mean_n),
+            format!("{:.3}", d.se_n),
+            format!("{:.3}", d.df),
+            format!("{:.6}", d.heterogeneity_p),
+            d.comparisons.to_string(),
+            format!("{:.3}", d.interval_n[0]),
+            format!("{:.3}", d.interval_n[1]),
+            format!("{:.6}", d.p),
+        ])
+        .map_err(err)?;
+    }
+    w.flush().map_err(|e| Error::io(path, e))
+}
+
+/// The paired differences pooled over replicate beds ([`super::paired::pooled_over_beds`]).
+fn pooled_section(pooled: &[PooledDifference]) -> String {
+    if pooled.is_empty() {
+        return String::new();
+    }
+    let mut md = format!(
+        "\n## Paired, pooled over the beds\n\nThe mean over the beds of each bed's paired \
+         difference (each bed weighs the same), its SE from the noise within the passes \
+         (√(Σ SE²) / beds, Welch–Satterthwaite df), {:.0} % intervals Bonferroni over the designs \
+         at a speed. Cochran's Q asks whether the beds agree: where they do not (p < 0.05), the \
+         difference changes from bed to bed and more beds are needed before it is a property \
+         of the design.\n\n\
+         | speed (km/h) | design | beds | CSS there (N) | design − CSS (N) | % of CSS | \
+         interval (N) | p | beds agree (Q p) | verdict |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        100.0 * CONFIDENCE
+    );
+    for d in pooled {
+        let verdict = if d.heterogeneity_p < 0.05 {
+            "beds disagree"
+        } else if d.interval_n[1] < 0.0 {
+            "lower draft"
+        } else if d.interval_n[0] > 0.0 {
+            "higher draft"
+        } else {
+            "no difference resolved"
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {:.0} | {} ± {:.0} | {} | [{}, {}] | {} | {:.2} | {verdict} |",
+            d.speed_kmh,
+            d.design,
+            d.seeds.len(),
+            d.reference_n,
+            signed(d.mean_n, 0),
+            d.se_n,
+            signed(100.0 * d.mean_n / d.reference_n, 1),
+            signed(d.interval_n[0], 0),
+            signed(d.interval_n[1], 0),
+            p_value(d.p).trim_start_matches("= "),
+            d.heterogeneity_p,
+        );
+    }
+    md
+}
+
 /// The paired differences against CSS on the shared bed ([`super::paired`]).
 fn paired_section(paired: &[PairedDifference]) -> String {
     if paired.is_empty() {
@@ -755,10 +853,11 @@ fn paired_section(paired: &[PairedDifference]) -> String {
          over the two passes' common steady window: what the bed does to the draft (a denser \
          patch, the rise as the soil ahead is pushed towards the far wall) cancels, and the \
          difference's batch-means SE is that of the difference series. {:.0} % intervals, \
-         Bonferroni over the designs at a speed. The verdict holds for this bed; replicate beds \
-         say whether it holds for others.\n\n\
-         | speed (km/h) | design | records | window (s) | CSS there (N) | design − CSS (N) | \
-         % of CSS | interval (N) | p | verdict |\n|---|---|---|---|---|---|---|---|---|---|\n",
+         Bonferroni over the designs at a speed on a bed. The verdict holds for that bed; \
+         replicate beds say whether it holds for others.\n\n\
+         | speed (km/h) | design | bed (seed) | records | window (s) | CSS there (N) | \
+         design − CSS (N) | % of CSS | interval (N) | p | verdict |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
         100.0 * CONFIDENCE
     );
     for d in paired {
@@ -771,9 +870,10 @@ fn paired_section(paired: &[PairedDifference]) -> String {
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {:.3}–{:.3} | {:.0} | {} ± {:.0}{} | {} | [{}, {}] | {} | {verdict} |",
+            "| {} | {} | {} | {} | {:.3}–{:.3} | {:.0} | {} ± {:.0}{} | {} | [{}, {}] | {} | {verdict} |",
             d.speed_kmh,
             d.design,
+            d.seed,
             d.samples,
             d.window_s[0],
             d.window_s[1],
@@ -919,9 +1019,9 @@ mod tests {
             .collect();
         write_comparison(&dir, "quick", &cases, &series).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
-        let h3 = line(&md, "| 3 | CBSH | 61 |");
+        let h3 = line(&md, "| 3 | CBSH | 1 | 61 |");
         assert!(h3.ends_with("| lower draft |"), "{h3}");
-        let a3 = line(&md, "| 3 | CBSA | 61 |");
+        let a3 = line(&md, "| 3 | CBSA | 1 | 61 |");
         assert!(a3.ends_with("| no difference resolved |"), "{a3}");
         assert_eq!(
             csv::Reader::from_path(dir.join("paired.csv"))
@@ -941,6 +1041,35 @@ mod tests {
         // Within-cell sd: |1600 − 1680| / √2 = 56.6 N; δ = 5 % of 1640 = 82 N → 2 (2.8016 · 0.690)² = 7.5 → 8.
         let row = line(&md, "| 3 | 57 | sd between passes |");
         assert!(row.contains("| 82 | 8 |"), "{row}");
+        assert!(!dir.join("paired_pooled.csv").exists());
+        // Two beds with their records: CBSH 30 N below CSS on each, pooled over the two.
+        for c in &mut cases[9..] {
+            c.seed = 2;
+        }
+        let bed_series = |bed: u64| -> Vec<Vec<ForceSample>> {
+            (0..9u64)
+                .map(|i| match i / 3 {
+                    0 => records(10 * bed + i % 3),
+                    1 => shifted(10 * bed + i % 3, -30.0, 100 * bed + i),
+                    _ => shifted(10 * bed + i % 3, 0.0, 100 * bed + i),
+                })
+                .collect()
+        };
+        let mut series = bed_series(1);
+        series.extend(bed_series(2));
+        write_comparison(&dir, "quick", &cases, &series).unwrap();
+        let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+        assert!(md.contains("| 7 | CBSA | 2 | 61 |"), "{md}");
+        let (_, pooled_section) = md.split_once("## Paired, pooled over the beds").unwrap();
+        let pooled = line(pooled_section.trim_start(), "| 3 | CBSH | 2 | ");
+        assert!(pooled.ends_with("| lower draft |"), "{pooled}");
+        let level = line(pooled_section.trim_start(), "| 3 | CBSA | 2 | ");
+        assert!(level.ends_with("| no difference resolved |"), "{level}");
+        let rows = csv::Reader::from_path(dir.join("paired_pooled.csv"))
+            .unwrap()
+            .records()
+            .count();
+        assert_eq!(rows, 6);
     }
 
     #[test]
@@ -1093,7 +1222,7 @@ mod tests {
         let row = line(section, "| CSS | 5 |");
         assert_eq!(
             row,
-            "| CSS | 5 | 1000 | 620 ± 5 (62 %) | 10 ± 5 (1 %) | 370 ± 5 (37 %) |"
+            "| CSS | 5 | 1 | 1000 | 620 ± 5 (62 %) | 10 ± 5 (1 %) | 370 ± 5 (37 %) |"
         );
         assert!(
             !section.contains("| CSS | 3 |"),

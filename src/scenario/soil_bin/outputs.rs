@@ -2,7 +2,7 @@
 
 use super::bed::layer_of;
 use super::cross_section::{cross_section_png, marker_top_view};
-use super::tool_pass::{ForceSample, PassKey, TillOutcome, TillResult, markers};
+use super::tool_pass::{ForceSample, PassIdentity, TillOutcome, TillResult, markers};
 use crate::dem::simulation::Simulation;
 use crate::design::ToolPart;
 use crate::error::{Error, Result};
@@ -218,26 +218,44 @@ pub enum FinishedCase {
     None,
 }
 
-/// Whether the case folder `dir` holds a finished pass of `inputs` (its
-/// [`super::tool_pass::pass_inputs`]; what `till` and `compare` ask before they run a case).
-pub fn finished_case(dir: &Path, inputs: &PassKey) -> FinishedCase {
-    let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else {
+/// Whether the case folder `dir` holds a finished pass of `id` (what `till` and `compare`
+/// ask before they run a case). A summary is reusable when its key is `id.key`; one written
+/// before keys were content-based is reusable when its key is `id.legacy_key` and it was
+/// written under the same preset name. A reused summary written under another key or preset
+/// name (another preset with the same values) is rewritten with today's, so that the folder's
+/// files say what they are.
+pub fn finished_case(dir: &Path, id: &PassIdentity) -> FinishedCase {
+    let path = dir.join("summary.json");
+    let Ok(text) = std::fs::read_to_string(&path) else {
         return FinishedCase::None;
     };
     let Ok(mut done) = serde_json::from_str::<TillResult>(&text) else {
         return FinishedCase::None;
     };
-    if done.inputs != *inputs {
+    let legacy = done.inputs == id.legacy_key && done.preset == id.preset;
+    if done.inputs != id.key && !legacy {
         return FinishedCase::Stale(Box::new(done));
+    }
+    let mut notes = Vec::new();
+    if done.inputs != id.key || done.preset != id.preset {
+        let relabelled = TillResult {
+            inputs: id.key.clone(),
+            preset: id.preset.clone(),
+            ..done.clone()
+        };
+        match crate::experiment::write_json_atomic(&path, &relabelled) {
+            Ok(()) => done = relabelled,
+            Err(e) => notes.push(format!("could not update {} ({e})", path.display())),
+        }
     }
     // A summary from before the standard errors existed: they come from its forces.csv (the
     // case is not run again for them; summary.json is left as it was).
-    let note = fill_standard_errors_from_case(dir, &mut done)
-        .err()
-        .map(|e| format!("no standard error for this case's draft ({e})"));
+    if let Err(e) = fill_standard_errors_from_case(dir, &mut done) {
+        notes.push(format!("no standard error for this case's draft ({e})"));
+    }
     FinishedCase::Reusable {
         result: Box::new(done),
-        note,
+        note: (!notes.is_empty()).then(|| notes.join("; ")),
     }
 }
 

@@ -110,12 +110,12 @@ pub fn paired_differences(
             p: f64::NAN,
         });
     }
-    // Bonferroni over the designs compared at a speed.
+    // Bonferroni over the designs compared at a speed on a bed.
     let alpha = 1.0 - confidence;
     for k in 0..out.len() {
         let m = out
             .iter()
-            .filter(|d| d.speed_kmh == out[k].speed_kmh)
+            .filter(|d| d.speed_kmh == out[k].speed_kmh && d.seed == out[k].seed)
             .count();
         let d = &mut out[k];
         d.comparisons = m;
@@ -135,6 +135,113 @@ pub fn paired_differences(
         };
         d.interval_n = [d.mean_n - q * d.se_n, d.mean_n + q * d.se_n];
         d.p = p;
+    }
+    out
+}
+
+/// One design's paired difference from the reference pooled over replicate beds.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PooledDifference {
+    /// The design.
+    pub design: String,
+    /// Speed, km/h.
+    pub speed_kmh: f64,
+    /// The beds' seeds.
+    pub seeds: Vec<u64>,
+    /// Mean over the beds of the reference's draft in the common windows, N.
+    pub reference_n: f64,
+    /// Mean over the beds of design − reference, N (each bed weighs the same: a bed is one
+    /// draw of the bed population).
+    pub mean_n: f64,
+    /// Its standard error from the noise within the passes, √(Σ SE_b²) / B, N.
+    pub se_n: f64,
+    /// Welch–Satterthwaite degrees of freedom of `se_n`.
+    pub df: f64,
+    /// Cochran's Q test of the beds' agreement (χ², B − 1 df): a small p says the difference
+    /// changes from bed to bed beyond the within-pass noise, and `se_n` understates the
+    /// uncertainty for other beds.
+    pub heterogeneity_p: f64,
+    /// Comparisons at this speed the interval and p are adjusted for (Bonferroni).
+    pub comparisons: usize,
+    /// Simultaneous interval of `mean_n`, N.
+    pub interval_n: [f64; 2],
+    /// Two-sided p, Bonferroni-adjusted.
+    pub p: f64,
+}
+
+/// The paired differences of each design and speed with two or more beds, pooled over the
+/// beds ([`PooledDifference`]), at simultaneous confidence `confidence` over the designs at a
+/// speed.
+pub fn pooled_over_beds(paired: &[PairedDifference], confidence: f64) -> Vec<PooledDifference> {
+    let mut out: Vec<PooledDifference> = Vec::new();
+    for d in paired {
+        if out
+            .iter()
+            .any(|p| p.design == d.design && p.speed_kmh == d.speed_kmh)
+        {
+            continue;
+        }
+        let beds: Vec<&PairedDifference> = paired
+            .iter()
+            .filter(|b| b.design == d.design && b.speed_kmh == d.speed_kmh)
+            .collect();
+        if beds.len() < 2 {
+            continue;
+        }
+        let n = beds.len() as f64;
+        let var: f64 = beds.iter().map(|b| b.se_n * b.se_n).sum();
+        let df_den: f64 = beds.iter().map(|b| b.se_n.powi(4) / b.df.max(1.0)).sum();
+        let weights: Vec<f64> = beds.iter().map(|b| 1.0 / (b.se_n * b.se_n)).collect();
+        let weighted = beds
+            .iter()
+            .zip(&weights)
+            .map(|(b, w)| w * b.mean_n)
+            .sum::<f64>()
+            / weights.iter().sum::<f64>();
+        let q: f64 = beds
+            .iter()
+            .zip(&weights)
+            .map(|(b, w)| w * (b.mean_n - weighted).powi(2))
+            .sum();
+        let heterogeneity_p = statrs::distribution::ChiSquared::new(n - 1.0)
+            .map(|c| 1.0 - c.cdf(q))
+            .unwrap_or(f64::NAN);
+        out.push(PooledDifference {
+            design: d.design.clone(),
+            speed_kmh: d.speed_kmh,
+            seeds: beds.iter().map(|b| b.seed).collect(),
+            reference_n: beds.iter().map(|b| b.reference_n).sum::<f64>() / n,
+            mean_n: beds.iter().map(|b| b.mean_n).sum::<f64>() / n,
+            se_n: var.sqrt() / n,
+            df: if df_den > 0.0 {
+                var * var / df_den
+            } else {
+                1.0
+            },
+            heterogeneity_p,
+            comparisons: 0,
+            interval_n: [f64::NAN; 2],
+            p: f64::NAN,
+        });
+    }
+    let alpha = 1.0 - confidence;
+    for k in 0..out.len() {
+        let m = out
+            .iter()
+            .filter(|d| d.speed_kmh == out[k].speed_kmh)
+            .count();
+        let d = &mut out[k];
+        d.comparisons = m;
+        if let Ok(t) = StudentsT::new(0.0, 1.0, d.df.max(1.0)) {
+            let q = t.inverse_cdf(1.0 - alpha / (2.0 * m as f64));
+            d.interval_n = [d.mean_n - q * d.se_n, d.mean_n + q * d.se_n];
+            let p = if d.se_n > 0.0 {
+                2.0 * (1.0 - t.cdf((d.mean_n / d.se_n).abs()))
+            } else {
+                f64::from(u8::from(d.mean_n == 0.0))
+            };
+            d.p = (p * m as f64).min(1.0);
+        }
     }
     out
 }
@@ -196,6 +303,50 @@ pub(crate) mod tests {
             .sum::<f64>()
             / 61.0;
         assert!((h.reference_n - base).abs() < 1e-9);
+    }
+
+    fn difference(design: &str, seed: u64, mean_n: f64, se_n: f64) -> PairedDifference {
+        PairedDifference {
+            design: design.into(),
+            speed_kmh: 5.0,
+            seed,
+            samples: 30,
+            window_s: [0.3, 0.6],
+            reference_n: 2000.0,
+            mean_n,
+            se_n,
+            df: 4.0,
+            conservative: false,
+            comparisons: 2,
+            interval_n: [f64::NAN; 2],
+            p: f64::NAN,
+        }
+    }
+
+    #[test]
+    fn differences_on_two_beds_pool_to_half_the_variance_and_flag_disagreement() {
+        // The session-20 numbers: CBSA − CSS at 5 km/h on two beds.
+        let paired = vec![
+            difference("CBSA", 1, -121.0, 58.0),
+            difference("CBSA", 2, -134.0, 62.0),
+            difference("CBSH", 1, -111.0, 84.0),
+            difference("CBSH", 2, 300.0, 20.0),
+            difference("CBSX", 1, -50.0, 10.0),
+        ];
+        let pooled = pooled_over_beds(&paired, 0.95);
+        assert_eq!(pooled.len(), 2, "a design on one bed is not pooled");
+        let a = &pooled[0];
+        assert_eq!((a.design.as_str(), a.seeds.clone()), ("CBSA", vec![1, 2]));
+        assert!((a.mean_n + 127.5).abs() < 1e-9);
+        // √(58² + 62²) / 2 = 42.45 N on 4 + 4 − ε Welch–Satterthwaite df.
+        assert!((a.se_n - 42.45).abs() < 0.01, "{a:?}");
+        assert!(a.df > 7.9 && a.df < 8.0, "{a:?}");
+        // Bonferroni over the two pooled designs: t(0.9875, 7.98) ≈ 2.75.
+        assert!(a.interval_n[1] < 0.0 && a.interval_n[0] > -127.5 - 3.0 * 42.45);
+        assert!(a.interval_n[0] < -127.5 - 2.6 * 42.45, "{a:?}");
+        assert!(a.heterogeneity_p > 0.8, "the beds agree: {a:?}");
+        let h = &pooled[1];
+        assert!(h.heterogeneity_p < 1e-4, "−111 ± 84 vs +300 ± 20: {h:?}");
     }
 
     #[test]

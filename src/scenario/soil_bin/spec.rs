@@ -90,6 +90,10 @@ pub struct PresetEntry {
     /// A frozen far field during a tool pass (issue 21's active window); absent: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub active_window: Option<ActiveWindow>,
+    /// The beds (their seeds) a comparison pulls every design through, as replicates;
+    /// absent: one bed, seed 1 (or the command line's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bed_seeds: Option<Vec<u64>>,
 }
 
 /// A frozen far field for a tool pass (`docs/physics.md#sleeping-particles`): at the pass's
@@ -138,6 +142,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
         let pass_rolling_model = take(&mut map, "pass_rolling_model")?;
         let rolling_model = take(&mut map, "rolling_model")?.unwrap_or_default();
         let active_window = take(&mut map, "active_window")?;
+        let bed_seeds = take(&mut map, "bed_seeds")?;
         let preset =
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
         Ok(Self {
@@ -147,6 +152,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
             rolling_model,
             pass_rolling_model,
             active_window,
+            bed_seeds,
         })
     }
 }
@@ -176,6 +182,9 @@ pub struct BinSpec {
     /// A tool pass's frozen far field (not stored with a bed; see [`PresetEntry`]).
     #[serde(skip)]
     pub active_window: Option<ActiveWindow>,
+    /// A comparison's replicate beds (not stored with a bed; see [`PresetEntry`]).
+    #[serde(skip)]
+    pub bed_seeds: Option<Vec<u64>>,
 }
 
 impl BinPreset {
@@ -222,7 +231,20 @@ impl BinSpec {
             rolling_model,
             pass_rolling_model,
             active_window,
+            bed_seeds,
         } = entry;
+        if let Some(seeds) = &bed_seeds {
+            let mut sorted = seeds.clone();
+            sorted.sort_unstable();
+            sorted.dedup();
+            if seeds.is_empty() || sorted.len() != seeds.len() {
+                return Err(Error::field(
+                    path.display().to_string(),
+                    format!("presets.{name}.bed_seeds"),
+                    format!("is {seeds:?}; give one or more distinct seeds"),
+                ));
+            }
+        }
         if let Some(s) = &sleep {
             s.validate()?;
         }
@@ -247,6 +269,7 @@ impl BinSpec {
             pass_rolling_model,
             rolling_model,
             active_window,
+            bed_seeds,
         };
         spec.validate(&path.display().to_string())?;
         Ok(spec)
@@ -439,6 +462,19 @@ mod tests {
         assert_eq!(dry.preset, plain.preset);
         let bad = load(&file_with(r#""rolling_model": "sticky","#)).unwrap_err();
         assert!(bad.to_string().contains("rolling_model"), "{bad}");
+    }
+
+    #[test]
+    fn replicate_bed_seeds_are_a_comparison_setting_checked_on_load() {
+        let plain = load(&file_with("")).unwrap();
+        assert_eq!(plain.bed_seeds, None);
+        let two = load(&file_with(r#""bed_seeds": [1, 2],"#)).unwrap();
+        assert_eq!(two.bed_seeds, Some(vec![1, 2]));
+        assert_eq!(two.preset, plain.preset);
+        for bad in [r#""bed_seeds": [],"#, r#""bed_seeds": [3, 3],"#] {
+            let e = load(&file_with(bad)).unwrap_err();
+            assert!(e.to_string().contains("bed_seeds"), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -218,11 +218,54 @@ impl std::fmt::Display for PassKey {
     }
 }
 
-/// A fingerprint (hex) of everything a pass's result depends on: the bed's state bit for bit,
-/// its preset and seed, the tool's name and triangles, its working depth and the speed. A
-/// finished or half-done pass is reused only when its inputs match, so that an edited design
-/// or a rebuilt bed runs again.
+/// The content key of a pass (hex): a fingerprint of every input that changes its result —
+/// the bed's state bit for bit, its simulation's configuration and materials, the preset's
+/// values and pass settings (not its name or note: two presets with the same values share
+/// their passes), the seed, the tool's name (its result reports it), triangles, working depth
+/// and the speed. A finished or half-done pass is reused only when its key matches, so that
+/// an edited design or preset or a rebuilt bed runs again.
 pub fn pass_inputs(
+    bed: &Bed,
+    design_name: &str,
+    mesh: &TriMesh,
+    working_depth_m: f64,
+    speed_kmh: f64,
+) -> PassKey {
+    let mut h = crate::dem::Fingerprint::default();
+    h.bytes(b"pass v2");
+    h.bytes(&bed.sim.state_hash().to_le_bytes());
+    let preset = super::spec::BinPreset {
+        note: String::new(),
+        soil_model: String::new(),
+        ..bed.spec.preset.clone()
+    };
+    let pass = &bed.spec;
+    // serde_json writes maps sorted by key and floats exactly: the text is canonical.
+    let content = serde_json::json!({
+        "config": bed.sim.config(),
+        "materials": bed.sim.materials(),
+        "preset": preset,
+        "sleep": pass.sleep,
+        "active_window": pass.active_window,
+        "pass_time_step_fraction": pass.pass_time_step_fraction,
+        "rolling_model": pass.pass_rolling_model.unwrap_or(bed.sim.config().rolling_model),
+    });
+    h.bytes(content.to_string().as_bytes());
+    h.bytes(&bed.seed.to_le_bytes());
+    h.bytes(design_name.as_bytes());
+    mesh.vertices.iter().for_each(|v| h.vec3(v));
+    for t in &mesh.triangles {
+        t.iter().for_each(|i| h.bytes(&i.to_le_bytes()));
+    }
+    h.f64(working_depth_m);
+    h.f64(speed_kmh);
+    PassKey(format!("{:016x}", h.value()))
+}
+
+/// The key results were written with before [`pass_inputs`] became content-based: the
+/// preset's name stood for its values. A summary with this key, found for the same preset
+/// name, is the same pass ([`super::outputs::finished_case`] upgrades it).
+pub fn legacy_pass_inputs(
     bed: &Bed,
     design_name: &str,
     mesh: &TriMesh,
@@ -240,7 +283,6 @@ pub fn pass_inputs(
     }
     h.f64(working_depth_m);
     h.f64(speed_kmh);
-    // Sleeping particles change the result beyond round-off; without them the key is as before.
     if let Some(s) = &bed.spec.sleep {
         h.bytes(b"sleep");
         for v in [s.speed_fraction, s.force_fraction, s.wake_force_fraction] {
@@ -248,7 +290,6 @@ pub fn pass_inputs(
         }
         h.bytes(&s.calm_steps.to_le_bytes());
     }
-    // Likewise a frozen far field and a pass's own time step.
     if let Some(w) = &bed.spec.active_window {
         h.bytes(b"active_window");
         h.f64(w.ahead_mm);
@@ -257,7 +298,6 @@ pub fn pass_inputs(
         h.bytes(b"pass_time_step_fraction");
         h.f64(f);
     }
-    // The pass's rolling model (its own or the bed's), unless the default explicit torque.
     let rolling = bed
         .spec
         .pass_rolling_model
@@ -267,6 +307,32 @@ pub fn pass_inputs(
         h.bytes(&[rolling as u8]);
     }
     PassKey(format!("{:016x}", h.value()))
+}
+
+/// What a case folder's finished pass is matched by ([`super::outputs::finished_case`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PassIdentity {
+    /// [`pass_inputs`].
+    pub key: PassKey,
+    /// [`legacy_pass_inputs`], accepted from a summary written under the same preset name.
+    pub legacy_key: PassKey,
+    /// The preset the pass runs under (its result reports it).
+    pub preset: String,
+}
+
+/// The [`PassIdentity`] of a pass of `mesh` on `bed`.
+pub fn pass_identity(
+    bed: &Bed,
+    design_name: &str,
+    mesh: &TriMesh,
+    working_depth_m: f64,
+    speed_kmh: f64,
+) -> PassIdentity {
+    PassIdentity {
+        key: pass_inputs(bed, design_name, mesh, working_depth_m, speed_kmh),
+        legacy_key: legacy_pass_inputs(bed, design_name, mesh, working_depth_m, speed_kmh),
+        preset: bed.spec.name.clone(),
+    }
 }
 
 /// The resumable state of a pass.
