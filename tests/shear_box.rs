@@ -194,3 +194,21 @@ fn the_fit_recovers_an_exact_line() {
     // One normal stress cannot give a line.
     assert!(mohr_coulomb_fit(&[3.0, 3.0], &[1.0, 2.0]).is_err());
 }
+
+#[test]
+fn the_rolling_model_is_a_setting_left_out_of_files_and_keys_at_its_default() {
+    use subsoil::dem::contact::rolling::RollingModel;
+    let plain = file_spec();
+    assert_eq!(plain.rolling_model, RollingModel::OwnSpin);
+    let text = serde_json::to_string(&plain).unwrap();
+    assert!(!text.contains("rolling_model"), "{text}");
+    let dry: ShearBoxSpec =
+        serde_json::from_str(&text.replacen('{', r#"{"rolling_model": "own_spin_implicit", "#, 1))
+            .unwrap();
+    assert_eq!(dry.rolling_model, RollingModel::OwnSpinImplicit);
+    assert!(
+        serde_json::to_string(&dry)
+            .unwrap()
+            .contains("own_spin_implicit")
+    );
+}

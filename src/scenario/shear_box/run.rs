@@ -360,6 +360,7 @@ fn prepare_sample(
     );
     // Raining particles land at about 1 m/s; 10 % still catches a blow-up at once.
     cfg.max_overlap_fraction = 0.10;
+    cfg.rolling_model = spec.rolling_model;
     let mut sim = Simulation::new(cfg, set)?;
     sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::z(), steel));
     for (point, normal) in [

@@ -1,6 +1,7 @@
 //! The shear-box settings file (`calibration/shear_box.json`): lengths in particle diameters so
 //! one file serves every radius, speeds in mm/s, stresses in kPa.
 
+use crate::dem::contact::rolling::RollingModel;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -54,6 +55,11 @@ pub struct ShearBoxSpec {
     pub residual_window_fraction: f64,
     /// Time step as a fraction of the Rayleigh step of the smallest particle.
     pub time_step_fraction: f64,
+    /// Rolling model between particles (`own_spin`, the explicit torque and the default, or
+    /// `own_spin_implicit`, the same torque as dry friction: `docs/physics.md#rolling-friction`).
+    /// Left out of the file (and of the run cache's key) when it is the default.
+    #[serde(default, skip_serializing_if = "RollingModel::is_default")]
+    pub rolling_model: RollingModel,
 }
 
 impl ShearBoxSpec {
