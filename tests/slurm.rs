@@ -370,6 +370,9 @@ fn a_comparison_and_a_search_through_slurm_give_the_local_results_bit_for_bit() 
             .arg(dir.join("beds"))
             .arg("--out")
             .arg(dir.join(out))
+            // A cache of its own: the Slurm tasks must run the passes, not find the local ones.
+            .arg("--cache")
+            .arg(dir.join(out).join("cache"))
             .current_dir(root());
         let mut v = json_of(
             cmd,
@@ -426,7 +429,9 @@ fn a_comparison_and_a_search_through_slurm_give_the_local_results_bit_for_bit() 
             .arg("--beds")
             .arg(dir.join("beds"))
             .arg("--out")
-            .arg(dir.join(out));
+            .arg(dir.join(out))
+            .arg("--cache")
+            .arg(dir.join(out).join("cache"));
         let mut v = json_of(
             cmd,
             slurm.then_some((&cluster, config.as_path())),

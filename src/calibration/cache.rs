@@ -1,4 +1,5 @@
-//! On-disk cache of angle-of-repose runs: one small JSON file per run, so an interrupted
+//! The calibration's runs in the one result cache (`crate::experiment::cache`, kind
+//! `calibration`): one small JSON file per run, so an interrupted
 //! calibration resumes and a repeated one is free.
 //!
 //! A run is identified by its full key (the layer's parameters, the steel, the scenario's key and
@@ -7,13 +8,14 @@
 //! hand-edited file is never taken for another run's result.
 
 use crate::error::{Error, Result};
-use crate::experiment::{Executor, write_json_atomic};
+use crate::experiment::{Executor, Experiment, ResultCache};
 use crate::soil::SoilModel;
 use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 
-/// Bumped when the meaning of a cached angle changes; older files are then misses.
-const CACHE_VERSION: u32 = 1;
+/// Result of looking a run up: its value, its failure, nothing, or an unusable file.
+pub type Lookup = crate::experiment::Lookup<f64>;
 
 /// What identifies one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,47 +76,50 @@ fn to_value<T: Serialize>(v: &T) -> Result<serde_json::Value> {
     })
 }
 
-/// A stable fingerprint of `text` ([`crate::dem::Fingerprint`], FNV-1a: the same across Rust
-/// versions and platforms, which std's hasher is not promised to be).
-fn fnv1a64(text: &str) -> u64 {
-    let mut h = crate::dem::Fingerprint::default();
-    h.bytes(text.as_bytes());
-    h.value()
+/// A calibration run as a case of the one result cache: `RunKey` → the run's value (an angle,
+/// degrees, or a strength, kPa), which must lie in (0, 90).
+struct CalibrationRun<'f> {
+    key: &'f RunKey,
+    evaluate: RefCell<Option<Evaluate<'f>>>,
 }
 
-/// One cache file.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct Entry {
-    version: u32,
-    /// The key's canonical text, compared on read as text: no float parsing in the way.
-    key_text: String,
-    /// The same key, readable.
-    key: RunKey,
-    angle_deg: f64,
-    /// Why the run failed (then `angle_deg` is 0): a failure is as reproducible as a result.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    error: Option<String>,
-}
+/// What computes a run's value, taken once.
+type Evaluate<'f> = Box<dyn FnOnce() -> Result<f64> + 'f>;
 
-/// Result of looking a run up.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Lookup {
-    /// The run's angle, degrees.
-    Hit(f64),
-    /// The run failed, for this reason (a failure is as reproducible as a result).
-    Failed(String),
-    /// Not in the cache.
-    Miss,
-    /// A file exists but cannot be used (unreadable, other key, other version, bad angle): the
-    /// message says why; the run must be repeated.
-    Corrupt(String),
+impl Experiment for CalibrationRun<'_> {
+    const KIND: &'static str = "calibration";
+    type Key = RunKey;
+    type Output = f64;
+
+    fn key(&self) -> Result<RunKey> {
+        Ok(self.key.clone())
+    }
+
+    fn run(&self, _warn: &dyn Fn(String)) -> Result<f64> {
+        let evaluate = self
+            .evaluate
+            .borrow_mut()
+            .take()
+            .ok_or_else(|| Error::Input {
+                file: "run cache".into(),
+                message: "a calibration run was asked for twice".into(),
+            })?;
+        evaluate()
+    }
+
+    fn check(value: &f64) -> std::result::Result<(), String> {
+        (value.is_finite() && *value > 0.0 && *value < 90.0)
+            .then_some(())
+            .ok_or_else(|| format!("holds {value}, outside (0, 90) (degrees or kPa)"))
+    }
 }
 
 /// A directory of cached runs, or a disabled cache that never hits; with the executor that
-/// fills it (`crate::experiment`: this machine by default, or Slurm).
+/// fills it (`crate::experiment`: this machine by default, or Slurm). The runs are cases of the
+/// one result cache ([`ResultCache`], kind `calibration`).
 #[derive(Debug, Clone)]
 pub struct RunCache {
-    dir: Option<PathBuf>,
+    cache: ResultCache,
     executor: Executor,
 }
 
@@ -122,7 +127,7 @@ impl RunCache {
     /// A cache in `dir` (created on first write).
     pub fn new(dir: impl Into<PathBuf>) -> Self {
         RunCache {
-            dir: Some(dir.into()),
+            cache: ResultCache::in_dir(dir),
             executor: Executor::Local,
         }
     }
@@ -130,7 +135,7 @@ impl RunCache {
     /// A cache that stores nothing.
     pub fn disabled() -> Self {
         RunCache {
-            dir: None,
+            cache: ResultCache::disabled(),
             executor: Executor::Local,
         }
     }
@@ -138,7 +143,7 @@ impl RunCache {
     /// The cache with its missing runs executed by `executor`; any but the local one needs a
     /// directory (the results come back through it).
     pub fn with_executor(self, executor: Executor) -> Result<Self> {
-        if self.dir.is_none() && !executor.is_local() {
+        if self.cache.dir().is_none() && !executor.is_local() {
             return Err(Error::Input {
                 file: "run cache".into(),
                 message: "a cluster executor returns results through the run cache: drop \
@@ -156,130 +161,39 @@ impl RunCache {
 
     /// The folder, if enabled.
     pub fn dir(&self) -> Option<&Path> {
-        self.dir.as_deref()
+        self.cache.dir()
     }
 
     /// The file that holds `key`.
     pub fn path(&self, key: &RunKey) -> Result<Option<PathBuf>> {
-        let Some(dir) = &self.dir else {
-            return Ok(None);
-        };
-        Ok(Some(
-            dir.join(format!("{:016x}.json", fnv1a64(&key.canonical()?))),
-        ))
+        Ok(self.cache.path_of(&key.canonical()?))
     }
 
     /// Looks `key` up.
     pub fn get(&self, key: &RunKey) -> Result<Lookup> {
-        let Some(path) = self.path(key)? else {
-            return Ok(Lookup::Miss);
-        };
-        let text = match std::fs::read_to_string(&path) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Lookup::Miss),
-            Err(e) => {
-                return Ok(Lookup::Corrupt(format!(
-                    "{}: cannot be read ({e}); the run is repeated",
-                    path.display()
-                )));
-            }
-        };
-        let corrupt = |why: String| {
-            Lookup::Corrupt(format!("{}: {why}; the run is repeated", path.display()))
-        };
-        let entry: Entry = match serde_json::from_str(&text) {
-            Ok(e) => e,
-            Err(e) => return Ok(corrupt(format!("is not a valid cache entry ({e})"))),
-        };
-        if entry.version != CACHE_VERSION {
-            return Ok(corrupt(format!(
-                "is cache version {}, this program writes {CACHE_VERSION}",
-                entry.version
-            )));
-        }
-        if entry.key_text != key.canonical()? {
-            return Ok(corrupt(
-                "holds another run's parameters (hash collision or edited file)".into(),
-            ));
-        }
-        if let Some(why) = entry.error {
-            return Ok(Lookup::Failed(why));
-        }
-        if !(entry.angle_deg.is_finite() && entry.angle_deg > 0.0 && entry.angle_deg < 90.0) {
-            return Ok(corrupt(format!(
-                "holds angle {} outside (0°, 90°)",
-                entry.angle_deg
-            )));
-        }
-        Ok(Lookup::Hit(entry.angle_deg))
+        self.cache.get::<CalibrationRun>(key)
     }
 
     /// The run of `key`: a hit, or `evaluate`d (it must return a value in (0, 90), the range the
     /// cache holds) and stored. `warn` hears of a corrupt entry or a failed store, which do not
     /// stop the run. Ok((value, taken from the cache)).
-    pub fn get_or_run(
+    pub fn get_or_run<'f>(
         &self,
-        key: &RunKey,
-        evaluate: impl FnOnce() -> Result<f64>,
+        key: &'f RunKey,
+        evaluate: impl FnOnce() -> Result<f64> + 'f,
         warn: impl Fn(String),
     ) -> Result<(f64, bool)> {
-        match self.get(key)? {
-            Lookup::Hit(a) => return Ok((a, true)),
-            Lookup::Failed(why) => {
-                return Err(Error::Input {
-                    file: "run cache".into(),
-                    message: format!("{why} (failed before; kept in the cache)"),
-                });
-            }
-            Lookup::Corrupt(why) => warn(format!("corrupt cache entry: {why}")),
-            Lookup::Miss => {}
-        }
-        let value = match evaluate() {
-            Ok(v) => v,
-            // A simulation's failure (a mesa, a clog, a guard) is determined by its inputs and
-            // seed; an I/O error is not, and is not remembered.
-            Err(e) if !matches!(e, Error::Io { .. }) => {
-                if let Err(w) = self.write(key, 0.0, Some(e.to_string())) {
-                    warn(format!("failed run not cached: {w}"));
-                }
-                return Err(e);
-            }
-            Err(e) => return Err(e),
+        let run = CalibrationRun {
+            key,
+            evaluate: RefCell::new(Some(Box::new(evaluate))),
         };
-        if !(value.is_finite() && value > 0.0 && value < 90.0) {
-            return Err(Error::Input {
-                file: "calibration scenario".into(),
-                message: format!("returned {value}, outside (0, 90) (degrees or kPa)"),
-            });
-        }
-        if let Err(e) = self.put(key, value) {
-            warn(format!("run not cached: {e}"));
-        }
-        Ok((value, false))
+        self.cache.get_or_run(&run, &warn)
     }
 
-    /// Stores a run's angle (written to a temporary file, then renamed, so an interrupted write
+    /// Stores a run's value (written to a temporary file, then renamed, so an interrupted write
     /// never leaves a half file under the entry's name).
     pub fn put(&self, key: &RunKey, angle_deg: f64) -> Result<()> {
-        self.write(key, angle_deg, None)
-    }
-
-    fn write(&self, key: &RunKey, angle_deg: f64, error: Option<String>) -> Result<()> {
-        let Some(path) = self.path(key)? else {
-            return Ok(());
-        };
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-        }
-        let entry = Entry {
-            version: CACHE_VERSION,
-            key_text: key.canonical()?,
-            key: key.clone(),
-            angle_deg,
-            error,
-        };
-        // Through a temporary file and a rename: many tasks may write one shared directory.
-        write_json_atomic(&path, &entry)
+        self.cache.put::<CalibrationRun>(key, Ok(&angle_deg))
     }
 }
 
@@ -363,6 +277,27 @@ mod tests {
     }
 
     #[test]
+    fn entries_written_before_the_shared_cache_still_hit() {
+        // The calibration cache's own format (a value called `angle_deg`, a failure with 0).
+        let dir = tmp("old");
+        let cache = RunCache::new(&dir);
+        let key = RunKey::new(&table1(), 2, "s".into(), 9).unwrap();
+        let failed = RunKey::new(&table1(), 2, "s".into(), 10).unwrap();
+        for (k, angle, error) in [(&key, 41.5, None), (&failed, 0.0, Some("a mesa"))] {
+            let old = serde_json::json!({
+                "version": 1, "key_text": k.canonical().unwrap(), "key": k,
+                "angle_deg": angle, "error": error,
+            });
+            let path = cache.path(k).unwrap().unwrap();
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::write(&path, serde_json::to_string(&old).unwrap()).unwrap();
+        }
+        assert_eq!(cache.get(&key).unwrap(), Lookup::Hit(41.5));
+        assert_eq!(cache.get(&failed).unwrap(), Lookup::Failed("a mesa".into()));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn put_get_and_corrupt_entries() {
         let dir = tmp("rt");
         let cache = RunCache::new(&dir);
@@ -372,7 +307,7 @@ mod tests {
         assert_eq!(cache.get(&key).unwrap(), Lookup::Hit(33.25));
         let path = cache.path(&key).unwrap().unwrap();
         std::fs::write(&path, "{ not json").unwrap();
-        assert!(matches!(cache.get(&key).unwrap(), Lookup::Corrupt(m) if m.contains("repeated")));
+        assert!(matches!(cache.get(&key).unwrap(), Lookup::Corrupt(m) if m.contains("run again")));
         // A valid file that holds another key is refused too.
         let other = RunKey::new(&table1(), 1, "s".into(), 2).unwrap();
         cache.put(&other, 20.0).unwrap();

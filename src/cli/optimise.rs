@@ -33,6 +33,8 @@ pub struct OptimiseArgs {
     #[arg(long)]
     json: bool,
     #[command(flatten)]
+    cache: super::till::PassCacheArgs,
+    #[command(flatten)]
     executor: ExecutorArgs,
 }
 
@@ -59,6 +61,7 @@ pub fn run(a: OptimiseArgs) -> anyhow::Result<()> {
     let paths = SearchPaths {
         beds: a.beds.clone(),
         out: out.clone(),
+        passes: (!a.cache.no_cache).then(|| a.cache.cache.clone()),
     };
     // Upper bound: the budget, the answer, the centre and its repeats, the base and baselines.
     let planned = f.budget

@@ -10,6 +10,7 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use subsoil::calibration::case::{CASE_FORMAT, CaseOutcome, run_case_file};
+use subsoil::experiment::ResultCache;
 use subsoil::search::design_search::{SEARCH_CASE_FORMAT, run_search_case};
 
 /// The `format` of a tool pass's case file.
@@ -41,6 +42,9 @@ pub struct PassCase {
     pub out: PathBuf,
     /// Write the VTK series too.
     pub vtk: bool,
+    /// The result cache of tool passes (absent in case files written before it: none).
+    #[serde(default)]
+    pub cache: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -75,6 +79,10 @@ pub fn run(a: RunCaseArgs) -> anyhow::Result<()> {
             &case.out,
             case.vtk,
             false,
+            &case
+                .cache
+                .as_ref()
+                .map_or_else(ResultCache::disabled, ResultCache::in_dir),
         )?;
         println!(
             "{}: {} at {} km/h, draft {:.1} N",

@@ -7,12 +7,15 @@ use anyhow::Context;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use subsoil::design::{Design, build_mesh, build_tool, load_design};
-use subsoil::experiment::{Executor, PendingCase, SlurmExecutor, write_json_atomic};
+use subsoil::experiment::{
+    Executor, Lookup, PendingCase, ResultCache, SlurmExecutor, write_json_atomic,
+};
 use subsoil::scenario::soil_bin::bed::Bed;
 use subsoil::scenario::soil_bin::outputs::{
     FinishedCase, VtkSeriesWriter, finished_case, read_forces_csv, write_particles,
-    write_till_outputs,
+    write_stored_pass, write_till_outputs,
 };
+use subsoil::scenario::soil_bin::pass_case::{PassRun, StoredPass};
 use subsoil::scenario::soil_bin::tool_pass::{PassEvent, TillResult, pass_identity, run_tool_pass};
 
 #[derive(clap::Args, Debug)]
@@ -34,6 +37,31 @@ pub struct TillArgs {
     /// Recompute even if the folder holds a finished result.
     #[arg(long)]
     force: bool,
+    #[command(flatten)]
+    cache: PassCacheArgs,
+}
+
+/// The result cache of tool passes, shared by `till`, `compare`, `optimise` and `run-case`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct PassCacheArgs {
+    /// Folder of the result cache of tool passes: a pass finished by any command (a comparison
+    /// elsewhere, a design search) is taken from it instead of run again.
+    #[arg(long, default_value = "results/cache/pass")]
+    pub cache: PathBuf,
+    /// Neither read nor fill the result cache.
+    #[arg(long)]
+    pub no_cache: bool,
+}
+
+impl PassCacheArgs {
+    /// The cache these arguments name.
+    pub fn cache(&self) -> ResultCache {
+        if self.no_cache {
+            ResultCache::disabled()
+        } else {
+            ResultCache::in_dir(&self.cache)
+        }
+    }
 }
 
 /// Runs one case into `out` (or returns the finished result found there).
@@ -44,6 +72,7 @@ pub fn run_case(
     out: &Path,
     vtk: bool,
     force: bool,
+    passes: &ResultCache,
 ) -> anyhow::Result<TillResult> {
     let design = load_design(design_path)?;
     let (mesh, parts) = build_tool(&design)?;
@@ -77,6 +106,26 @@ pub fn run_case(
         }
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    // Another command (a comparison elsewhere, a design search) may have run this very pass.
+    if !force && !vtk {
+        match passes.get::<PassRun>(&inputs.key)? {
+            Lookup::Hit(stored) => {
+                let stored = stored.relabelled(&bed.spec.name);
+                write_stored_pass(out, &stored)?;
+                eprintln!(
+                    "{} at {speed_kmh} km/h: taken from the result cache {} (summary and forces written; pictures are drawn only when the pass runs)",
+                    design.name(),
+                    passes
+                        .dir()
+                        .map(|d| d.display().to_string())
+                        .unwrap_or_default()
+                );
+                return Ok(stored.result);
+            }
+            Lookup::Corrupt(why) => eprintln!("warning: {why}"),
+            Lookup::Failed(_) | Lookup::Miss => {}
+        }
+    }
     let pb = super::progress_bar(1000, "‰ of the pass");
     pb.set_message(format!("{} at {speed_kmh} km/h", design.name()));
     let mut vtk_writer = if vtk {
@@ -128,6 +177,9 @@ pub fn run_case(
     }
     write_particles(&out.join("final_particles.vtp"), &outcome.sim)?;
     write_till_outputs(out, &outcome)?;
+    if let Err(e) = passes.put::<PassRun>(&inputs.key, Ok(&StoredPass::of(&outcome))) {
+        eprintln!("warning: pass not stored in the result cache: {e}");
+    }
     Ok(outcome.result)
 }
 
@@ -157,7 +209,15 @@ pub fn run(a: TillArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| default_case_dir(Path::new("results/till"), design.name(), a.speed_kmh));
-    let r = run_case(&bed, &a.design, a.speed_kmh, &out, !a.no_vtk, a.force)?;
+    let r = run_case(
+        &bed,
+        &a.design,
+        a.speed_kmh,
+        &out,
+        !a.no_vtk,
+        a.force,
+        &a.cache.cache(),
+    )?;
     if a.bed.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
@@ -231,6 +291,8 @@ pub struct CompareArgs {
     #[arg(long)]
     force: bool,
     #[command(flatten)]
+    cache: PassCacheArgs,
+    #[command(flatten)]
     executor: ExecutorArgs,
 }
 
@@ -256,6 +318,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         );
     }
     let seeds = compare_seeds(&a)?;
+    let passes = a.cache.cache();
     let beds = seeds
         .iter()
         .map(|&seed| bed_for_seed(&a.bed, seed))
@@ -275,7 +338,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         for (path, d) in &designs {
             for &speed in &a.speeds_kmh {
                 let dir = compare_case_dir(&root, d.name(), speed, bed.seed);
-                let r = run_case(bed, path, speed, &dir, a.vtk, a.force)?;
+                let r = run_case(bed, path, speed, &dir, a.vtk, a.force, &passes)?;
                 if !a.bed.json {
                     print_result(&r);
                 }
@@ -372,6 +435,7 @@ fn submit_passes(
                         speed_kmh: speed,
                         out: abs(&dir),
                         vtk: a.vtk,
+                        cache: (!a.cache.no_cache).then(|| abs(&a.cache.cache)),
                     },
                 )?;
                 pending.push(PendingCase {

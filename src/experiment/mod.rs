@@ -14,8 +14,10 @@
 //! This module knows nothing of what a case computes: the method writes the files and says
 //! when a case is finished (its result is in the cache).
 
+pub mod cache;
 pub mod slurm;
 
+pub use cache::{Experiment, Lookup, ResultCache};
 pub use slurm::{SlurmConfig, SlurmExecutor};
 
 use crate::error::{Error, Result};

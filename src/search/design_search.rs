@@ -281,15 +281,28 @@ pub struct SearchPaths {
     pub beds: PathBuf,
     /// Output folder (`results/optimise/<name>`).
     pub out: PathBuf,
+    /// The result cache of tool passes (`results/cache/pass`, shared with `compare` and
+    /// `till`); `None`: none.
+    pub passes: Option<PathBuf>,
 }
 
 impl SearchPaths {
-    /// `results/beds` and `results/optimise/<name>` under `root`.
+    /// `results/beds`, `results/optimise/<name>` and `results/cache/pass` under `root`.
     pub fn under(root: &Path, name: &str) -> Self {
         SearchPaths {
             beds: root.join("results/beds"),
             out: root.join("results/optimise").join(name),
+            passes: Some(root.join("results/cache/pass")),
         }
+    }
+
+    /// The result cache of tool passes these paths name.
+    pub fn pass_cache(&self) -> crate::experiment::ResultCache {
+        self.passes
+            .as_ref()
+            .map_or_else(crate::experiment::ResultCache::disabled, |d| {
+                crate::experiment::ResultCache::in_dir(d)
+            })
     }
 }
 
@@ -629,7 +642,7 @@ pub fn run_design_search_on(
     let bed = prepared_bed(&spec, f.bed_seed, &paths.beds, |e: Event| {
         observer.observe(SearchEvent::Bed(e))
     })?;
-    let evaluator = Evaluator::new(search, &bed, &paths.out)?;
+    let evaluator = Evaluator::new(search, &bed, &paths.out, paths.pass_cache())?;
     let names = search.variable_names();
 
     // Resume: every cached point of this search's family becomes history the optimiser reuses.

@@ -69,6 +69,7 @@ fn run(path: &Path, out: &str) -> SearchOutcome {
     let paths = SearchPaths {
         beds: super::bed_dir(),
         out: scratch().join(out),
+        passes: Some(scratch().join(out).join("pass-cache")),
     };
     run_design_search(&search, &paths, |_: SearchEvent<'_>| {}).unwrap()
 }

@@ -488,3 +488,46 @@ fn the_draft_splits_over_edge_shank_and_tine_and_sums_to_the_total() {
     // A plate has no parts: no split.
     assert!(pass(&plate(0.1, 0.06), 0.06, 5.0).result.parts.is_none());
 }
+
+#[test]
+fn a_pass_in_the_result_cache_runs_once_and_serves_any_preset_of_the_same_values() {
+    use std::cell::RefCell;
+    use subsoil::experiment::ResultCache;
+    use subsoil::scenario::soil_bin::pass_case::PassRun;
+    let cache = ResultCache::in_dir(bed_dir().join("pass-cache"));
+    let mesh = plate(0.08, 0.05);
+    let run_on = |bed: &'static Bed| PassRun {
+        bed,
+        design_name: "plate",
+        mesh: &mesh,
+        parts: &[],
+        working_depth_m: 0.05,
+        speed_kmh: 7.0,
+        resume: None,
+        observer: RefCell::new(Box::new(|_: PassEvent<'_>| {})),
+    };
+    let (first, cached) = cache.get_or_run(&run_on(bed()), &|_| {}).unwrap();
+    assert!(!cached);
+    let (again, cached) = cache.get_or_run(&run_on(bed()), &|_| {}).unwrap();
+    assert!(cached, "the second ask is a hit");
+    assert_eq!(
+        again.result.draft_n.to_bits(),
+        first.result.draft_n.to_bits()
+    );
+    assert_eq!(again.samples.len(), first.samples.len());
+    // The same pass straight from the pass code: the cache holds what it measured.
+    let direct = pass_on(bed(), &mesh, &[], 0.05, 7.0).unwrap();
+    assert_eq!(
+        direct.result.draft_n.to_bits(),
+        first.result.draft_n.to_bits()
+    );
+    // Another preset name with the same values finds it, relabelled.
+    let renamed: &'static Bed = Box::leak(Box::new({
+        let mut b = bed().clone();
+        b.spec.name = "tiny-again".into();
+        b
+    }));
+    let (theirs, cached) = cache.get_or_run(&run_on(renamed), &|_| {}).unwrap();
+    assert!(cached);
+    assert_eq!(theirs.relabelled("tiny-again").result.preset, "tiny-again");
+}

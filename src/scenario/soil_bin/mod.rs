@@ -8,6 +8,7 @@ pub mod disturbance;
 pub mod motion;
 pub mod outputs;
 pub mod paired;
+pub mod pass_case;
 pub mod spec;
 pub mod steady_window;
 pub mod tool_pass;

@@ -259,6 +259,15 @@ pub fn finished_case(dir: &Path, id: &PassIdentity) -> FinishedCase {
     }
 }
 
+/// A pass taken from the result cache into its case folder `dir`: `forces.csv` and
+/// `summary.json` (last, so that a folder with a summary is whole), which is what a comparison
+/// reads; the pictures and VTK need the pass's final state and are drawn only when it runs.
+pub fn write_stored_pass(dir: &Path, stored: &super::pass_case::StoredPass) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    write_forces_csv(&dir.join("forces.csv"), &stored.samples)?;
+    crate::experiment::write_json_atomic(&dir.join("summary.json"), &stored.result)
+}
+
 /// All result files of a finished pass into `dir`.
 pub fn write_till_outputs(dir: &Path, o: &TillOutcome) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;

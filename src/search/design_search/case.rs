@@ -5,7 +5,7 @@
 use super::evaluate::{Case, Evaluator};
 use super::{DesignSearch, SearchEvent, SearchObserver, SearchPaths};
 use crate::error::{Error, Result};
-use crate::experiment::{PendingCase, SlurmExecutor, write_json_atomic};
+use crate::experiment::{PendingCase, ResultCache, SlurmExecutor, write_json_atomic};
 use crate::scenario::soil_bin::bed::prepared_bed;
 use crate::scenario::soil_bin::spec::BinSpec;
 use serde::{Deserialize, Serialize};
@@ -35,6 +35,9 @@ struct SearchCase {
     soil: Option<PathBuf>,
     beds: PathBuf,
     out: PathBuf,
+    /// The result cache of tool passes (absent in case files written before it: none).
+    #[serde(default)]
+    passes: Option<PathBuf>,
     point: Point,
     label: String,
 }
@@ -76,6 +79,7 @@ pub(super) fn fill(
                 soil: search.file.soil.as_deref().map(abs),
                 beds: abs(&paths.beds),
                 out: abs(&paths.out),
+                passes: paths.passes.as_deref().map(abs),
                 point,
                 label: case.label.clone(),
             },
@@ -113,7 +117,11 @@ pub fn run_search_case(path: &Path) -> Result<()> {
         spec = spec.with_soil_model(soil)?;
     }
     let bed = prepared_bed(&spec, f.bed_seed, &c.beds, |_| {})?;
-    let evaluator = Evaluator::new(&search, &bed, &c.out)?;
+    let passes = c
+        .passes
+        .as_ref()
+        .map_or_else(ResultCache::disabled, ResultCache::in_dir);
+    let evaluator = Evaluator::new(&search, &bed, &c.out, passes)?;
     let mut case = match &c.point {
         Point::Family { x, offset_m } => evaluator.point_case(x, *offset_m, "")?,
         Point::Design { name } => {

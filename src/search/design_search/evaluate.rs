@@ -4,8 +4,10 @@ use super::{DesignSearch, EvaluatedDesign, SearchEvent, SearchObserver};
 use crate::dem::mesh::Vec3;
 use crate::design::{Design, DesignVariable, build_tool};
 use crate::error::{Error, Result};
+use crate::experiment::ResultCache;
 use crate::scenario::soil_bin::bed::Bed;
-use crate::scenario::soil_bin::tool_pass::{PassEvent, run_tool_pass};
+use crate::scenario::soil_bin::pass_case::PassRun;
+use crate::scenario::soil_bin::tool_pass::PassEvent;
 use crate::search::surrogate::{BatchObjective, Evaluation, Role};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::cell::RefCell;
@@ -172,11 +174,17 @@ pub(super) struct Evaluator<'a> {
     dir: PathBuf,
     running: PathBuf,
     bed_id: String,
+    passes: ResultCache,
     memo: RefCell<HashMap<String, EvaluationRecord>>,
 }
 
 impl<'a> Evaluator<'a> {
-    pub(super) fn new(search: &'a DesignSearch, bed: &'a Bed, out: &Path) -> Result<Self> {
+    pub(super) fn new(
+        search: &'a DesignSearch,
+        bed: &'a Bed,
+        out: &Path,
+        passes: ResultCache,
+    ) -> Result<Self> {
         let dir = out.join("evaluations");
         let running = out.join("running");
         for d in [&dir, &running] {
@@ -196,6 +204,7 @@ impl<'a> Evaluator<'a> {
             dir,
             running,
             bed_id,
+            passes,
             memo: RefCell::new(HashMap::new()),
         })
     }
@@ -333,21 +342,26 @@ impl<'a> Evaluator<'a> {
                         event,
                     })
                 };
-                let outcome = run_tool_pass(
-                    self.bed,
-                    &case.key,
-                    &mesh,
-                    &parts,
-                    depth,
-                    speed,
-                    Some(&resume),
-                    pass_observer,
-                )
-                .map_err(|e| Error::Input {
-                    file: format!("design search \"{}\"", self.search.file.name),
-                    message: format!("tool pass of {} at {speed} km/h: {e}", case.label),
-                })?;
-                let r = outcome.result;
+                // Through the result cache of passes: a pass that `compare` or another search
+                // ran on this bed (the same tool, depth and speed) is not run again.
+                let run = PassRun {
+                    bed: self.bed,
+                    design_name: case.design.name(),
+                    mesh: &mesh,
+                    parts: &parts,
+                    working_depth_m: depth,
+                    speed_kmh: speed,
+                    resume: Some(&resume),
+                    observer: RefCell::new(Box::new(pass_observer)),
+                };
+                let (stored, _) =
+                    self.passes
+                        .get_or_run(&run, &|_| {})
+                        .map_err(|e| Error::Input {
+                            file: format!("design search \"{}\"", self.search.file.name),
+                            message: format!("tool pass of {} at {speed} km/h: {e}", case.label),
+                        })?;
+                let r = stored.result;
                 record.passes.push(PassRecord {
                     speed_kmh: speed,
                     draft_n: r.draft_n,
