@@ -702,12 +702,7 @@ fn write_paired_csv(path: &Path, paired: &[PairedDifference]) -> Result<()> {
     if paired.is_empty() {
         return Ok(());
     }
-    let err = |e: csv::Error| Error::Input {
-        file: path.display().to_string(),
-        message: e.to_string(),
-    };
-    let mut w = csv::Writer::from_path(path).map_err(err)?;
-    w.write_record([
+    let header = [
         "design",
         "speed_kmh",
         "seed",
@@ -723,10 +718,9 @@ fn write_paired_csv(path: &Path, paired: &[PairedDifference]) -> Result<()> {
         "interval_lo_n",
         "interval_hi_n",
         "p_bonferroni",
-    ])
-    .map_err(err)?;
-    for d in paired {
-        w.write_record([
+    ];
+    let rows = paired.iter().map(|d| {
+        vec![
             d.design.clone(),
             d.speed_kmh.to_string(),
             d.seed.to_string(),
@@ -742,8 +736,21 @@ fn write_paired_csv(path: &Path, paired: &[PairedDifference]) -> Result<()> {
             format!("{:.3}", d.interval_n[0]),
             format!("{:.3}", d.interval_n[1]),
             format!("{:.6}", d.p),
-        ])
-        .map_err(err)?;
+        ]
+    });
+    write_csv(path, &header, rows)
+}
+
+/// A CSV file of `header` and `rows`.
+fn write_csv(path: &Path, header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Result<()> {
+    let err = |e: csv::Error| Error::Input {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let mut w = csv::Writer::from_path(path).map_err(err)?;
+    w.write_record(header).map_err(err)?;
+    for r in rows {
+        w.write_record(&r).map_err(err)?;
     }
     w.flush().map_err(|e| Error::io(path, e))
 }
@@ -756,12 +763,7 @@ fn write_pooled_csv(path: &Path, pooled: &[PooledDifference]) -> Result<()> {
             _ => Ok(()),
         };
     }
-    let err = |e: csv::Error| Error::Input {
-        file: path.display().to_string(),
-        message: e.to_string(),
-    };
-    let mut w = csv::Writer::from_path(path).map_err(err)?;
-    w.write_record([
+    let header = [
         "design",
         "speed_kmh",
         "seeds",
@@ -774,11 +776,10 @@ fn write_pooled_csv(path: &Path, pooled: &[PooledDifference]) -> Result<()> {
         "interval_lo_n",
         "interval_hi_n",
         "p_bonferroni",
-    ])
-    .map_err(err)?;
-    for d in pooled {
+    ];
+    let rows = pooled.iter().map(|d| {
         let seeds: Vec<String> = d.seeds.iter().map(u64::to_string).collect();
-        w.write_record([
+        vec![
             d.design.clone(),
             d.speed_kmh.to_string(),
             seeds.join(" "),
@@ -791,10 +792,20 @@ fn write_pooled_csv(path: &Path, pooled: &[PooledDifference]) -> Result<()> {
             format!("{:.3}", d.interval_n[0]),
             format!("{:.3}", d.interval_n[1]),
             format!("{:.6}", d.p),
-        ])
-        .map_err(err)?;
+        ]
+    });
+    write_csv(path, &header, rows)
+}
+
+/// What a difference's interval says of design − CSS.
+fn verdict(interval: [f64; 2]) -> &'static str {
+    if interval[1] < 0.0 {
+        "lower draft"
+    } else if interval[0] > 0.0 {
+        "higher draft"
+    } else {
+        "no difference resolved"
     }
-    w.flush().map_err(|e| Error::io(path, e))
 }
 
 /// The paired differences pooled over replicate beds ([`super::paired::pooled_over_beds`]).
@@ -816,12 +827,8 @@ fn pooled_section(pooled: &[PooledDifference]) -> String {
     for d in pooled {
         let verdict = if d.heterogeneity_p < 0.05 {
             "beds disagree"
-        } else if d.interval_n[1] < 0.0 {
-            "lower draft"
-        } else if d.interval_n[0] > 0.0 {
-            "higher draft"
         } else {
-            "no difference resolved"
+            verdict(d.interval_n)
         };
         let _ = writeln!(
             md,
@@ -861,13 +868,7 @@ fn paired_section(paired: &[PairedDifference]) -> String {
         100.0 * CONFIDENCE
     );
     for d in paired {
-        let verdict = if d.interval_n[1] < 0.0 {
-            "lower draft"
-        } else if d.interval_n[0] > 0.0 {
-            "higher draft"
-        } else {
-            "no difference resolved"
-        };
+        let verdict = verdict(d.interval_n);
         let _ = writeln!(
             md,
             "| {} | {} | {} | {} | {:.3}–{:.3} | {:.0} | {} ± {:.0}{} | {} | [{}, {}] | {} | {verdict} |",

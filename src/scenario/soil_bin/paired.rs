@@ -119,24 +119,26 @@ pub fn paired_differences(
             .count();
         let d = &mut out[k];
         d.comparisons = m;
-        let (q, p) = match StudentsT::new(0.0, 1.0, d.df.max(1.0)) {
-            Ok(t) => {
-                let q = t.inverse_cdf(1.0 - alpha / (2.0 * m as f64));
-                let p = if d.se_n > 0.0 {
-                    2.0 * (1.0 - t.cdf((d.mean_n / d.se_n).abs()))
-                } else if d.mean_n == 0.0 {
-                    1.0
-                } else {
-                    0.0
-                };
-                (q, (p * m as f64).min(1.0))
-            }
-            Err(_) => (f64::NAN, f64::NAN),
-        };
-        d.interval_n = [d.mean_n - q * d.se_n, d.mean_n + q * d.se_n];
-        d.p = p;
+        (d.interval_n, d.p) = bonferroni_t(d.mean_n, d.se_n, d.df, m, alpha);
     }
     out
+}
+
+/// The t interval of `mean` ± its `se` on `df` degrees of freedom at simultaneous level
+/// 1 − `alpha` over `m` comparisons (Bonferroni), and its two-sided p adjusted the same way.
+fn bonferroni_t(mean: f64, se: f64, df: f64, m: usize, alpha: f64) -> ([f64; 2], f64) {
+    let Ok(t) = StudentsT::new(0.0, 1.0, df.max(1.0)) else {
+        return ([f64::NAN; 2], f64::NAN);
+    };
+    let q = t.inverse_cdf(1.0 - alpha / (2.0 * m as f64));
+    let p = if se > 0.0 {
+        2.0 * (1.0 - t.cdf((mean / se).abs()))
+    } else if mean == 0.0 {
+        1.0
+    } else {
+        0.0
+    };
+    ([mean - q * se, mean + q * se], (p * m as f64).min(1.0))
 }
 
 /// One design's paired difference from the reference pooled over replicate beds.
@@ -232,16 +234,7 @@ pub fn pooled_over_beds(paired: &[PairedDifference], confidence: f64) -> Vec<Poo
             .count();
         let d = &mut out[k];
         d.comparisons = m;
-        if let Ok(t) = StudentsT::new(0.0, 1.0, d.df.max(1.0)) {
-            let q = t.inverse_cdf(1.0 - alpha / (2.0 * m as f64));
-            d.interval_n = [d.mean_n - q * d.se_n, d.mean_n + q * d.se_n];
-            let p = if d.se_n > 0.0 {
-                2.0 * (1.0 - t.cdf((d.mean_n / d.se_n).abs()))
-            } else {
-                f64::from(u8::from(d.mean_n == 0.0))
-            };
-            d.p = (p * m as f64).min(1.0);
-        }
+        (d.interval_n, d.p) = bonferroni_t(d.mean_n, d.se_n, d.df, m, alpha);
     }
     out
 }

@@ -252,6 +252,18 @@ pub fn pass_inputs(
     });
     h.bytes(content.to_string().as_bytes());
     h.bytes(&bed.seed.to_le_bytes());
+    hash_tool(&mut h, design_name, mesh, working_depth_m, speed_kmh);
+    PassKey(format!("{:016x}", h.value()))
+}
+
+/// Adds the tool, its depth and the speed to a pass key.
+fn hash_tool(
+    h: &mut crate::dem::Fingerprint,
+    design_name: &str,
+    mesh: &TriMesh,
+    working_depth_m: f64,
+    speed_kmh: f64,
+) {
     h.bytes(design_name.as_bytes());
     mesh.vertices.iter().for_each(|v| h.vec3(v));
     for t in &mesh.triangles {
@@ -259,7 +271,6 @@ pub fn pass_inputs(
     }
     h.f64(working_depth_m);
     h.f64(speed_kmh);
-    PassKey(format!("{:016x}", h.value()))
 }
 
 /// The key results were written with before [`pass_inputs`] became content-based: the
@@ -276,13 +287,7 @@ pub fn legacy_pass_inputs(
     h.bytes(&bed.sim.state_hash().to_le_bytes());
     h.bytes(bed.spec.name.as_bytes());
     h.bytes(&bed.seed.to_le_bytes());
-    h.bytes(design_name.as_bytes());
-    mesh.vertices.iter().for_each(|v| h.vec3(v));
-    for t in &mesh.triangles {
-        t.iter().for_each(|i| h.bytes(&i.to_le_bytes()));
-    }
-    h.f64(working_depth_m);
-    h.f64(speed_kmh);
+    hash_tool(&mut h, design_name, mesh, working_depth_m, speed_kmh);
     if let Some(s) = &bed.spec.sleep {
         h.bytes(b"sleep");
         for v in [s.speed_fraction, s.force_fraction, s.wake_force_fraction] {
