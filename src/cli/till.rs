@@ -95,6 +95,19 @@ pub fn run_case(
                 if let Some(n) = note {
                     eprintln!("warning: {}: {n}", result.design);
                 }
+                // A case folder from before the result cache (or a fresh clone's): the cache
+                // gets it too, so a design search on this bed finds it.
+                if !passes.is_finished::<PassRun>(&inputs.key)
+                    && let Ok(samples) = read_forces_csv(&out.join("forces.csv"))
+                {
+                    let stored = StoredPass {
+                        result: (*result).clone(),
+                        samples,
+                    };
+                    if let Err(e) = passes.put::<PassRun>(&inputs.key, Ok(&stored)) {
+                        eprintln!("warning: pass not stored in the result cache: {e}");
+                    }
+                }
                 return Ok(*result);
             }
             FinishedCase::Stale(done) => eprintln!(

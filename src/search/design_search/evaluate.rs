@@ -331,7 +331,11 @@ impl<'a> Evaluator<'a> {
         });
         if fresh {
             let (mut mesh, parts) = build_tool(&case.design)?;
-            mesh.translate(&Vec3::new(0.0, case.lateral_offset_m, 0.0));
+            // Unshifted, the mesh keeps its bits (a zero shift would turn −0.0 into +0.0): its
+            // pass is then the one `compare` and `till` key for the same design.
+            if case.lateral_offset_m != 0.0 {
+                mesh.translate(&Vec3::new(0.0, case.lateral_offset_m, 0.0));
+            }
             let depth = case.design.working_depth_m();
             for speed in missing {
                 let resume = self.running.join(format!("{}-{speed}.state", case.key));
