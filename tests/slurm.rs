@@ -301,6 +301,28 @@ fn bad_cluster_input_is_refused_before_anything_is_submitted() {
     );
     let e = refuse(&good, &with_fakes, &["--no-cache"]);
     assert!(e.contains("--no-cache"), "{e}");
+    // A search's passes come back through the result cache: refused without one.
+    let out = Command::new(env!("CARGO_BIN_EXE_subsoil"))
+        .arg("optimise")
+        .arg(root().join("designs/search_short.json"))
+        .args(["--executor", "slurm", "--slurm-config"])
+        .arg(&good)
+        .arg("--no-cache")
+        .arg("--out")
+        .arg(dir.join("opt"))
+        .arg("--beds")
+        .arg(dir.join("beds"))
+        .env("PATH", &with_fakes)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("--no-cache") && !e.contains("called"), "{e}");
+    assert!(
+        !dir.join("beds").exists(),
+        "nothing prepared before the refusal"
+    );
     // A cache that cannot be made: a file stands where its folder would be.
     std::fs::write(dir.join("cache"), "not a folder").unwrap();
     let e = refuse(&good, &with_fakes, &[]);

@@ -26,7 +26,7 @@ pub struct OptimiseArgs {
     /// Where beds are kept.
     #[arg(long, default_value = "results/beds")]
     beds: PathBuf,
-    /// Output folder (default results/optimise/<name>); finished evaluations there are reused.
+    /// Output folder (default results/optimise/<name>); the search resumes from its evaluation log there (the passes come from the result cache).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print one JSON document on stdout.

@@ -624,7 +624,7 @@ pub fn run_design_search(
 /// [`run_design_search`] with its evaluations executed by `executor`: with Slurm, each batch
 /// the optimiser asks for, and then the closing evaluations (the answer, the noise repeats, the
 /// base and baselines), go to the cluster as one array first (`docs/cluster.md`) and are read
-/// back from the search's cache.
+/// back from the result cache of passes.
 pub fn run_design_search_on(
     search: &DesignSearch,
     paths: &SearchPaths,
@@ -634,6 +634,15 @@ pub fn run_design_search_on(
     let observer: &mut SearchObserver = &mut observer;
     let started = std::time::Instant::now();
     search.validate()?;
+    if !executor.is_local() && paths.passes.is_none() {
+        // The tasks' passes come back through the result cache.
+        return Err(Error::Input {
+            file: search.source.clone(),
+            message: "a cluster executor returns the passes through the result cache: drop \
+                      --no-cache"
+                .into(),
+        });
+    }
     let f = &search.file;
     let mut spec = BinSpec::load(&f.bin, &f.preset)?;
     if let Some(soil) = &f.soil {

@@ -46,7 +46,7 @@ fn abs(p: &Path) -> PathBuf {
     std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
-/// Gets the evaluations of `cases` not yet in the search's cache done as one Slurm array.
+/// Gets the evaluations of `cases` not yet in the result cache of passes done as one Slurm array.
 pub(super) fn fill(
     slurm: &SlurmExecutor,
     search: &DesignSearch,
@@ -101,7 +101,7 @@ pub(super) fn fill(
     )
 }
 
-/// Runs the search evaluation in `path` into its search's cache (what a Slurm task does).
+/// Runs the search evaluation in `path` into the result cache of passes (and its search's evaluation log) (what a Slurm task does).
 pub fn run_search_case(path: &Path) -> Result<()> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let c: SearchCase = serde_json::from_str(&text).map_err(|e| Error::Parse {

@@ -1,13 +1,15 @@
 //! Evaluating one design on the shared bed, with the on-disk cache of finished evaluations.
 
 use super::{DesignSearch, EvaluatedDesign, SearchEvent, SearchObserver};
+use crate::dem::mesh::TriMesh;
 use crate::dem::mesh::Vec3;
+use crate::design::ToolPart;
 use crate::design::{Design, DesignVariable, build_tool};
 use crate::error::{Error, Result};
-use crate::experiment::ResultCache;
+use crate::experiment::{Lookup, ResultCache};
 use crate::scenario::soil_bin::bed::Bed;
 use crate::scenario::soil_bin::pass_case::PassRun;
-use crate::scenario::soil_bin::tool_pass::PassEvent;
+use crate::scenario::soil_bin::tool_pass::{PassEvent, TillResult, pass_inputs};
 use crate::search::surrogate::{BatchObjective, Evaluation, Role};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::cell::RefCell;
@@ -258,30 +260,61 @@ impl<'a> Evaluator<'a> {
         self.dir.join(format!("{key}.json"))
     }
 
-    /// The cached record of `case` if it is for this geometry and bed (possibly with fewer speeds).
-    fn cached(&self, case: &Case, geometry: &str) -> Option<EvaluationRecord> {
-        let text = std::fs::read_to_string(self.path(&case.key)).ok()?;
-        let r: EvaluationRecord = serde_json::from_str(&text).ok()?;
-        (r.geometry == geometry
-            && r.bed == self.bed_id
-            && r.lateral_offset_mm == case.lateral_offset_m * 1e3)
-            .then_some(r)
+    /// The tool of `case`, placed as it is pulled.
+    fn tool(&self, case: &Case) -> Result<(TriMesh, Vec<ToolPart>)> {
+        let (mut mesh, parts) = build_tool(&case.design)?;
+        // Unshifted, the mesh keeps its bits (a zero shift would turn −0.0 into +0.0): its pass
+        // is then the one `compare` and `till` key for the same design.
+        if case.lateral_offset_m != 0.0 {
+            mesh.translate(&Vec3::new(0.0, case.lateral_offset_m, 0.0));
+        }
+        Ok((mesh, parts))
     }
 
-    /// Whether the cache holds `case` at every speed of the search (nothing left to run).
+    /// The record of `case` with every pass the result cache of passes holds for it (the one
+    /// rule by which a finished pass is reused, whoever ran it), possibly none.
+    fn cached(&self, case: &Case) -> Result<EvaluationRecord> {
+        let mut record = self.new_record(case);
+        let (mesh, _) = self.tool(case)?;
+        let depth = case.design.working_depth_m();
+        for &speed in &self.search.file.speeds_kmh {
+            let key = pass_inputs(self.bed, case.design.name(), &mesh, depth, speed);
+            if let Lookup::Hit(stored) = self.passes.get::<PassRun>(&key)? {
+                record.passes.push(pass_record(speed, &stored.result));
+            }
+        }
+        Ok(record)
+    }
+
+    /// An evaluation record of `case` without passes.
+    fn new_record(&self, case: &Case) -> EvaluationRecord {
+        EvaluationRecord {
+            label: case.label.clone(),
+            variable_names: if case.x.is_some() {
+                self.search.variable_names()
+            } else {
+                Vec::new()
+            },
+            x: case.x.clone(),
+            design_variables: DesignVariable::ALL
+                .into_iter()
+                .filter_map(|n| case.design.variable(n).ok().map(|v| (n.to_string(), v)))
+                .collect(),
+            lateral_offset_mm: case.lateral_offset_m * 1e3,
+            geometry: fingerprint(&format!(
+                "{}|{:016x}",
+                geometry_json(&case.design),
+                bits(case.lateral_offset_m)
+            )),
+            bed: self.bed_id.clone(),
+            passes: Vec::new(),
+        }
+    }
+
+    /// Whether the result cache holds `case` at every speed of the search (nothing left to run).
     pub(super) fn is_finished(&self, case: &Case) -> bool {
-        let geometry = fingerprint(&format!(
-            "{}|{:016x}",
-            geometry_json(&case.design),
-            bits(case.lateral_offset_m)
-        ));
-        self.cached(case, &geometry).is_some_and(|r| {
-            self.search
-                .file
-                .speeds_kmh
-                .iter()
-                .all(|s| r.passes.iter().any(|p| p.speed_kmh == *s))
-        })
+        self.cached(case)
+            .is_ok_and(|r| r.passes.len() == self.search.file.speeds_kmh.len())
     }
 
     /// The record of `case`: from memory, from the cache, or by running the missing passes.
@@ -294,31 +327,8 @@ impl<'a> Evaluator<'a> {
         if let Some(r) = self.memo.borrow().get(&case.key) {
             return Ok((r.clone(), false));
         }
-        let geometry = fingerprint(&format!(
-            "{}|{:016x}",
-            geometry_json(&case.design),
-            bits(case.lateral_offset_m)
-        ));
         let speeds = &self.search.file.speeds_kmh;
-        let mut record = self
-            .cached(case, &geometry)
-            .unwrap_or_else(|| EvaluationRecord {
-                label: case.label.clone(),
-                variable_names: if case.x.is_some() {
-                    self.search.variable_names()
-                } else {
-                    Vec::new()
-                },
-                x: case.x.clone(),
-                design_variables: DesignVariable::ALL
-                    .into_iter()
-                    .filter_map(|n| case.design.variable(n).ok().map(|v| (n.to_string(), v)))
-                    .collect(),
-                lateral_offset_mm: case.lateral_offset_m * 1e3,
-                geometry: geometry.clone(),
-                bed: self.bed_id.clone(),
-                passes: Vec::new(),
-            });
+        let mut record = self.cached(case)?;
         let missing: Vec<f64> = speeds
             .iter()
             .copied()
@@ -330,12 +340,7 @@ impl<'a> Evaluator<'a> {
             cached: !fresh,
         });
         if fresh {
-            let (mut mesh, parts) = build_tool(&case.design)?;
-            // Unshifted, the mesh keeps its bits (a zero shift would turn −0.0 into +0.0): its
-            // pass is then the one `compare` and `till` key for the same design.
-            if case.lateral_offset_m != 0.0 {
-                mesh.translate(&Vec3::new(0.0, case.lateral_offset_m, 0.0));
-            }
+            let (mesh, parts) = self.tool(case)?;
             let depth = case.design.working_depth_m();
             for speed in missing {
                 let resume = self.running.join(format!("{}-{speed}.state", case.key));
@@ -365,15 +370,7 @@ impl<'a> Evaluator<'a> {
                             file: format!("design search \"{}\"", self.search.file.name),
                             message: format!("tool pass of {} at {speed} km/h: {e}", case.label),
                         })?;
-                let r = stored.result;
-                record.passes.push(PassRecord {
-                    speed_kmh: speed,
-                    draft_n: r.draft_n,
-                    draft_sd_n: r.draft_sd_n,
-                    d: r.d,
-                    q: r.q,
-                    wall_s: r.wall_s,
-                });
+                record.passes.push(pass_record(speed, &stored.result));
                 // Written after every pass, so an interruption loses at most the pass running.
                 let path = self.path(&case.key);
                 let text = serde_json::to_string_pretty(&record).map_err(|e| Error::Parse {
@@ -465,8 +462,7 @@ impl<'a> Evaluator<'a> {
             let Ok(case) = self.point_case(&x, 0.0, "cached") else {
                 continue;
             };
-            let geometry = fingerprint(&format!("{}|{:016x}", geometry_json(&case.design), 0u64));
-            let Some(r) = self.cached(&case, &geometry) else {
+            let Ok(r) = self.cached(&case) else {
                 continue;
             };
             if self.passes(&r).len() != self.search.file.speeds_kmh.len() {
@@ -482,6 +478,18 @@ impl<'a> Evaluator<'a> {
             self.memo.borrow_mut().insert(case.key, r);
         }
         Ok(history)
+    }
+}
+
+/// What the search keeps of a pass.
+fn pass_record(speed_kmh: f64, r: &TillResult) -> PassRecord {
+    PassRecord {
+        speed_kmh,
+        draft_n: r.draft_n,
+        draft_sd_n: r.draft_sd_n,
+        d: r.d,
+        q: r.q,
+        wall_s: r.wall_s,
     }
 }
 
