@@ -291,7 +291,7 @@ pub struct CompareArgs {
     #[command(flatten)]
     bed: BedArgs,
     /// Replicate beds: every design and speed is pulled through the bed of each seed
-    /// (default: the preset's `bed_seeds`, else --seed).
+    /// (default: --seed if given, else the preset's `bed_seeds`, else seed 1).
     #[arg(long, value_delimiter = ',', conflicts_with = "seed")]
     seeds: Option<Vec<u64>>,
     /// Output folder (default results/compare/<preset>).
