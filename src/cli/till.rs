@@ -343,7 +343,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| PathBuf::from("results/compare").join(&bed.spec.name));
     if let Executor::Slurm(slurm) = &executor {
         // The unfinished passes as one job array; then the loop below reuses every case.
-        submit_passes(slurm, &a, &beds, &designs, &root)?;
+        submit_passes(slurm, &a, &beds, &designs, &root, &passes)?;
     }
     let mut cases = Vec::new();
     let mut series = Vec::new();
@@ -416,6 +416,7 @@ fn submit_passes(
     beds: &[Bed],
     designs: &[(PathBuf, Design)],
     root: &Path,
+    passes: &ResultCache,
 ) -> anyhow::Result<()> {
     let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
     let work = slurm.work_dir(root);
@@ -428,6 +429,13 @@ fn submit_passes(
                 let dir = compare_case_dir(root, d.name(), speed, bed.seed);
                 let inputs = pass_identity(bed, d.name(), &mesh, d.working_depth_m(), speed);
                 if matches!(finished_case(&dir, &inputs), FinishedCase::Reusable { .. }) {
+                    continue;
+                }
+                // A pass in the result cache needs no task: its folder is written here.
+                if !a.vtk
+                    && let Ok(Lookup::Hit(stored)) = passes.get::<PassRun>(&inputs.key)
+                {
+                    write_stored_pass(&dir, &stored.relabelled(&bed.spec.name))?;
                     continue;
                 }
                 let id = dir
