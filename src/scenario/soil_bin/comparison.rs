@@ -76,6 +76,21 @@ impl Cell<'_> {
         Some((c.draft_se_n?, c.draft_se_df.unwrap_or(f64::INFINITY)))
     }
 
+    /// [`Cell::draft_se`] with the scatter between passes pooled over the replicated cells
+    /// of its speed (`row`): with two beds a cell alone has one degree of freedom, and its SE
+    /// can come out at a few newtons by chance; the pooled mean square is the one Tukey's HSD
+    /// uses.
+    fn pooled_draft_se(&self, row: &[Option<Cell>]) -> Option<(f64, f64)> {
+        if self.r() < 2 {
+            return self.draft_se();
+        }
+        let replicated = row.iter().flatten().filter(|c| c.r() >= 2);
+        let (ss, df) = replicated.fold((0.0, 0.0), |(ss, df), c| {
+            (ss + c.within_ss(|p| p.draft_n), df + (c.r() - 1) as f64)
+        });
+        Some(((ss / df / self.r() as f64).sqrt(), df))
+    }
+
     fn conservative(&self) -> bool {
         self.r() == 1 && self.passes[0].draft_se_conservative == Some(true)
     }
@@ -299,7 +314,7 @@ pub fn write_comparison(
             let ranking = &rankings[s];
             let slot = ranking.slot(d);
             let draft = cell.mean(|c| c.draft_n);
-            let se = cell.draft_se();
+            let se = cell.pooled_draft_se(&cells[s]);
             let sd = cell.mean(|c| c.draft_sd_n);
             let ch = change(ranking, &cells[s], d, reference);
             let pct = |v: f64| ch.as_ref().map(|c| 100.0 * v / c.reference);
@@ -411,8 +426,10 @@ pub fn write_comparison(
     let mut md = format!("# Soil-bin comparison ({preset} preset)\n\n");
     if replicated {
         md.push_str(
-            "Draft: mean of the passes ± its standard error between passes (replicate beds); \
-             a cell with one pass shows its batch-means SE (the noise within that pass only).\n",
+            "Draft: mean of the passes ± its standard error between passes (replicate beds), \
+             from their scatter pooled over the designs at that speed (the mean square of the \
+             letters: a cell of two passes alone has one degree of freedom); a cell with one pass \
+             shows its batch-means SE (the noise within that pass only).\n",
         );
     } else {
         md.push_str(
@@ -490,7 +507,11 @@ pub fn write_comparison(
     let bars: Vec<Vec<f64>> = (0..designs.len())
         .map(|d| {
             (0..speeds.len())
-                .map(|s| cell_value(s, d, &|c| c.draft_se().map(|s| ERROR_BAR_Z * s.0)))
+                .map(|s| {
+                    cell_value(s, d, &|c| {
+                        c.pooled_draft_se(&cells[s]).map(|s| ERROR_BAR_Z * s.0)
+                    })
+                })
                 .collect()
         })
         .collect();
@@ -499,7 +520,7 @@ pub fn write_comparison(
         &format!(
             "Steady draft ({preset} preset), error bars ±1.96 SE ({})",
             if replicated {
-                "between passes"
+                "between passes, pooled per speed"
             } else {
                 "batch means, within a pass"
             }
@@ -1042,6 +1063,18 @@ mod tests {
         // Within-cell sd: |1600 − 1680| / √2 = 56.6 N; δ = 5 % of 1640 = 82 N → 2 (2.8016 · 0.690)² = 7.5 → 8.
         let row = line(&md, "| 3 | 57 | sd between passes |");
         assert!(row.contains("| 82 | 8 |"), "{row}");
+        // Each cell's SE from the scatter pooled over the speed's cells: 80 N apart in every
+        // cell, MS = 3200 N², SE of a two-pass mean √(3200 / 2) = 40 N. One cell made alike
+        // (its passes equal) does not get an SE of 0: the pooled MS is then 2133 N² → 32.7 N.
+        assert!(md_row(&md, "CSS", "3").contains("| 1640.0 ± 40.0 |"), "{md}");
+        let mut alike = cases.clone();
+        alike[9].draft_n = 1600.0;
+        write_comparison(&dir, "quick", &alike, &[]).unwrap();
+        let md_alike = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+        assert!(
+            md_row(&md_alike, "CSS", "3").contains("| 1600.0 ± 32.7 |"),
+            "{md_alike}"
+        );
         assert!(!dir.join("paired_pooled.csv").exists());
         // Two beds with their records: CBSH 30 N below CSS on each, pooled over the two.
         for c in &mut cases[9..] {
