@@ -243,10 +243,15 @@ fn bars(
 
     // Each group spans one unit; its bars share the middle 80 % of it.
     let width = 0.8 / ns as f64;
+    // The legend goes where neither bars nor error bars are.
+    let error = &error;
     let bar_samples = values.iter().enumerate().flat_map(|(s, row)| {
         row.iter().enumerate().flat_map(move |(g, &v)| {
             let x = g as f64 + 0.1 + (s as f64 + 0.5) * width;
-            (0..=10).map(move |k| (x, v * k as f64 / 10.0))
+            let top = v + error(s, g).unwrap_or(0.0);
+            (0..=10)
+                .map(move |k| (x, v * k as f64 / 10.0))
+                .chain(std::iter::once((x, top)))
         })
     });
     let corner = emptiest_corner(finite_iter(bar_samples), &(0.0..ng as f64), &y_range);

@@ -1066,7 +1066,10 @@ mod tests {
         // Each cell's SE from the scatter pooled over the speed's cells: 80 N apart in every
         // cell, MS = 3200 N², SE of a two-pass mean √(3200 / 2) = 40 N. One cell made alike
         // (its passes equal) does not get an SE of 0: the pooled MS is then 2133 N² → 32.7 N.
-        assert!(md_row(&md, "CSS", "3").contains("| 1640.0 ± 40.0 |"), "{md}");
+        assert!(
+            md_row(&md, "CSS", "3").contains("| 1640.0 ± 40.0 |"),
+            "{md}"
+        );
         let mut alike = cases.clone();
         alike[9].draft_n = 1600.0;
         write_comparison(&dir, "quick", &alike, &[]).unwrap();
