@@ -2,45 +2,17 @@
 //! seeds, one speed. Checks the case folders, the pooled paired table, and that a second run
 //! reuses every case. About half a minute in release mode.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::{root, small_cbsa};
 use std::process::Command;
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("subsoil-compare-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// CBSA scaled down to the tiny bin (100 mm deep), under `name`, with or without grooves.
-fn small(name: &str, grooves: bool) -> serde_json::Value {
-    let text = std::fs::read_to_string(root().join("designs/cbsa.json")).unwrap();
-    let mut d: serde_json::Value = serde_json::from_str(&text).unwrap();
-    d["name"] = name.into();
-    d["working_depth_mm"] = 100.0.into();
-    d["shank"] = serde_json::json!({ "thickness_mm": 16.0, "width_mm": 25.0, "arc_radius_mm": 80.0,
-        "arc_angle_deg": 20.0, "height_above_surface_mm": 40.0, "bevel_mm": 5.0 });
-    d["tine"] = serde_json::json!({ "width_mm": 80.0, "length_mm": 60.0, "lift_angle_deg": 23.0,
-        "thickness_mm": 5.0, "lead_mm": 8.0 });
-    d["edge"]["top_above_surface_mm"] = 20.0.into();
-    if grooves {
-        d["grooves"]["band_mm"] = serde_json::json!([30.0, 90.0]);
-    } else {
-        d.as_object_mut().unwrap().remove("grooves");
-    }
-    d
-}
 
 #[test]
 fn replicate_beds_give_seed_folders_a_pooled_paired_table_and_are_reused() {
-    let dir = tmp("seeds");
+    let dir = common::tmp("compare-cli", "seeds");
     let (css, cbsa) = (dir.join("css.json"), dir.join("cbsa.json"));
-    std::fs::write(&css, small("CSS", false).to_string()).unwrap();
-    std::fs::write(&cbsa, small("CBSA", true).to_string()).unwrap();
+    std::fs::write(&css, small_cbsa("CSS", false).to_string()).unwrap();
+    std::fs::write(&cbsa, small_cbsa("CBSA", true).to_string()).unwrap();
     let out = dir.join("out");
     let compare = || {
         let o = Command::new(env!("CARGO_BIN_EXE_subsoil"))

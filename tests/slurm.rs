@@ -6,19 +6,15 @@
 //! Needs Debian's `slurm-wlm` and `munge` (`.ci/run` installs them). Where they are missing the
 //! test says so and passes, unless `SUBSOIL_REQUIRE_SLURM=1` (set by `.ci/run`).
 
+mod common;
+
+use common::{root, small_cbsa};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
 use std::time::{Duration, Instant};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("subsoil-slurm-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::tmp("slurm", name)
 }
 
 /// The local cluster, stopped when dropped.
@@ -348,20 +344,6 @@ fn json_of(mut cmd: Command, slurm: Option<(&Cluster, &Path)>, what: &str) -> se
 }
 
 /// CBSA scaled down to fit the tiny bin at 100 mm depth (as the design-search test's).
-fn small_cbsa() -> serde_json::Value {
-    let text = std::fs::read_to_string(root().join("designs/cbsa.json")).unwrap();
-    let mut d: serde_json::Value = serde_json::from_str(&text).unwrap();
-    d["name"] = "small CBSA".into();
-    d["working_depth_mm"] = 100.0.into();
-    d["shank"] = serde_json::json!({ "thickness_mm": 16.0, "width_mm": 25.0, "arc_radius_mm": 80.0,
-        "arc_angle_deg": 20.0, "height_above_surface_mm": 40.0, "bevel_mm": 5.0 });
-    d["tine"] = serde_json::json!({ "width_mm": 80.0, "length_mm": 60.0, "lift_angle_deg": 23.0,
-        "thickness_mm": 5.0, "lead_mm": 8.0 });
-    d["edge"]["top_above_surface_mm"] = 20.0.into();
-    d["grooves"]["band_mm"] = serde_json::json!([30.0, 90.0]);
-    d
-}
-
 #[test]
 fn a_comparison_and_a_search_through_slurm_give_the_local_results_bit_for_bit() {
     let Some(cluster) = Cluster::start("cluster-compare") else {
@@ -369,7 +351,7 @@ fn a_comparison_and_a_search_through_slurm_give_the_local_results_bit_for_bit() 
     };
     let dir = tmp("compare");
     let design = dir.join("small.json");
-    std::fs::write(&design, small_cbsa().to_string()).unwrap();
+    std::fs::write(&design, small_cbsa("small CBSA", true).to_string()).unwrap();
     let config = dir.join("slurm.json");
     std::fs::write(&config, r#"{"partition": "local", "poll_interval_s": 0.3}"#).unwrap();
     let compare = |out: &str, slurm: bool| {
