@@ -474,12 +474,21 @@ impl PairKernel<'_> {
         true
     }
 
-    /// The force on `i` of pair (`i`, `j`) with spring `history`, as the law gives it for the
-    /// records as they are (zero out of range or out of force), the spring left as it was:
-    /// the constant force of a pair of two sleepers (`crate::dem::sleep`).
-    pub(crate) fn pair_force(&self, i: usize, j: usize, history: Vec3) -> Vec3 {
-        let (si, sj) = (&self.sphere[i], &self.sphere[j]);
-        let (touch, dist2) = (si.r + sj.r, (si.x - sj.x).norm_squared());
+    /// The force on `i` of pair (`i`, `j`) with spring `history` when the two are at rest at
+    /// `xi` and `xj` (zero out of range or out of force), the spring left as it was: the
+    /// constant force of a pair of two sleepers (`crate::dem::sleep`). The positions are the
+    /// caller's, not the records': a sleeper that wakes has moved in the records by the time
+    /// its frozen pairs are released, and the release must take back what the freeze added.
+    pub(crate) fn pair_force_at_rest(
+        &self,
+        i: usize,
+        j: usize,
+        xi: Vec3,
+        xj: Vec3,
+        history: Vec3,
+    ) -> Vec3 {
+        let (ri, rj) = (self.sphere[i].r, self.sphere[j].r);
+        let (touch, dist2) = (ri + rj, (xi - xj).norm_squared());
         let reach = touch + self.gap;
         if dist2 >= reach * reach
             || (dist2 >= touch * touch * (1.0 - 1e-9) && !self.in_force_exact(i, j))
@@ -487,19 +496,18 @@ impl PairKernel<'_> {
             return Vec3::zeros();
         }
         let law = self.material[i] as usize * self.n_mat + self.material[j] as usize;
-        let (hi, hj) = (&self.motion[i], &self.motion[j]);
         let q = PairInput {
-            d: si.x - sj.x,
+            d: xi - xj,
             dist2,
-            ri: si.r,
-            rj: sj.r,
-            mi: hi.m,
-            mj: hj.m,
-            dv: hi.v - hj.v,
-            wi: hi.w,
-            wj: hj.w,
-            si: hi.s,
-            sj: hj.s,
+            ri,
+            rj,
+            mi: self.motion[i].m,
+            mj: self.motion[j].m,
+            dv: Vec3::zeros(),
+            wi: Vec3::zeros(),
+            wj: Vec3::zeros(),
+            si: 0.0,
+            sj: 0.0,
             xi: history,
             law: self.laws[law],
         };

@@ -83,6 +83,7 @@ impl Simulation {
                     view.pair_i,
                     view.pair_j,
                     view.history,
+                    &p.position,
                     &mut sl.state,
                 );
                 PairKernel {
@@ -108,14 +109,18 @@ impl Simulation {
         if worst.0 > self.config.max_overlap_fraction {
             let (i, j) = (nl.pair_i[worst.1] as usize, nl.pair_j[worst.1] as usize);
             let x = self.scratch.sphere[i].x;
+            // A sleeper held against a driven grain jams it: say so, it is not the step.
+            let held = |k: usize| if self.is_asleep(k) { " (asleep)" } else { "" };
             return Err(Error::Simulation {
                 step: self.step_count,
                 time_s: self.time,
                 message: format!(
-                    "particles {} and {} overlap by {:.1} % of a radius near ({:.4}, {:.4}, {:.4}) m (limit {:.0} %): \
+                    "particles {}{} and {}{} overlap by {:.1} % of a radius near ({:.4}, {:.4}, {:.4}) m (limit {:.0} %): \
                      the time step is too large for the stiffness, or particles were created overlapping",
                     p.id[i],
+                    held(i),
                     p.id[j],
+                    held(j),
                     100.0 * worst.0,
                     x.x,
                     x.y,

@@ -204,8 +204,10 @@ impl Simulation {
 /// Before the pair kernel: the frozen force of every pair that starts being skipped (both
 /// particles asleep now, not both in the last evaluation) is added to its sleepers, and that
 /// of every pair that stops being skipped is taken from the one still asleep; then the
-/// statuses are those of this evaluation. The forces come from the law at the positions of this
-/// evaluation: where a pair was frozen, but for the half kick of a particle that just woke.
+/// statuses are those of this evaluation. The forces come from the law for the two at rest at
+/// `position` (the particles' end-of-step positions, where every sleeper is held: a particle
+/// that just woke is still there, though its record has moved on by a half kick), so that a
+/// release takes back exactly what the freeze added.
 /// Serial over the pairs that changed, in list order, so the sums do not depend on
 /// the thread count.
 pub(super) fn freeze_and_release(
@@ -213,6 +215,7 @@ pub(super) fn freeze_and_release(
     pair_i: &[u32],
     pair_j: &[u32],
     history: &[Vec3],
+    position: &[Vec3],
     st: &mut SleepState,
 ) {
     if !st.changed() {
@@ -230,7 +233,7 @@ pub(super) fn freeze_and_release(
         .collect();
     for k in changed {
         let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
-        let f = kernel.pair_force(i, j, history[k]);
+        let f = kernel.pair_force_at_rest(i, j, position[i], position[j], history[k]);
         if skipped(&st.status, i, j) {
             st.frozen[i] += f;
             st.frozen[j] -= f;
