@@ -12,7 +12,7 @@
 //! exert a constant force (neither particle moves), which is accounted once, when a pair starts
 //! or stops being skipped, in the sleeper's *frozen* force: the evaluated force plus the frozen
 //! force is its true net force. A sleeper wakes when that net force, as a running mean over a
-//! quarter of the window (awake neighbours vibrate too), departs from its mean at falling
+//! quarter of the window (awake neighbours vibrate too), departs from its value at falling
 //! asleep by more than [`SleepSettings::wake_force_fraction`] of its weight, or when a
 //! mesh (a tool) comes within the neighbour list's reach. Every decision is taken per particle
 //! from its own state at one stage of the step (after the gather), so results do not depend on
@@ -32,7 +32,7 @@ pub struct SleepSettings {
     /// of its weight.
     pub force_fraction: f64,
     /// A sleeper wakes when its net force moves this fraction of its weight away from its
-    /// mean at falling asleep.
+    /// value at falling asleep.
     pub wake_force_fraction: f64,
     /// Steps of the window over which the means are taken.
     pub calm_steps: u32,
@@ -94,7 +94,8 @@ pub(crate) struct SleepState {
     pub status: Vec<u8>,
     /// The status the last pair evaluation used (the frozen forces follow it).
     pub evaluated: Vec<u8>,
-    /// Steps of an awake particle's current window.
+    /// Steps of an awake particle's current window; of a sleeper, the steps of its
+    /// reference's mean (up to a quarter window).
     pub calm: Vec<u32>,
     /// An awake particle's position at the start of its window, m.
     pub anchor: Vec<Vec3>,
@@ -102,7 +103,7 @@ pub(crate) struct SleepState {
     pub force_sum: Vec<Vec3>,
     /// An awake particle's sum of spin over its window, rad/s.
     pub spin_sum: Vec<Vec3>,
-    /// A sleeper's mean net force over the window it fell asleep at, N.
+    /// A sleeper's mean net force over its first quarter window asleep, N.
     pub reference: Vec<Vec3>,
     /// A sleeper's running mean of its net force's departure from `reference`, N.
     pub departure: Vec<Vec3>,
@@ -247,16 +248,11 @@ pub(crate) fn decide(
     near_mesh: bool,
 ) -> Decision {
     if e.asleep {
-        // A running mean over a quarter of the window (at least one step).
-        let a = 4.0 / f64::from(calm_steps.max(4));
-        *e.departure += (force + e.frozen - *e.reference - *e.departure) * a;
-        let moved = e.departure.norm_squared() > limits.wake_force * limits.wake_force;
-        return if near_mesh || moved {
+        if near_mesh {
             restart(e, x);
-            Decision::Wakes
-        } else {
-            Decision::Asleep
-        };
+            return Decision::Wakes;
+        }
+        return sleeper(e, x, force, limits, calm_steps);
     }
     if near_mesh {
         restart(e, x);
@@ -275,15 +271,48 @@ pub(crate) fn decide(
     let quiet = (x - *e.anchor).norm_squared() < travel * travel
         && spin < limits.speed
         && mean_force.norm_squared() < limits.force * limits.force;
-    if quiet {
-        *e.reference = mean_force;
-        *e.departure = Vec3::zeros();
-    }
     restart(e, x);
     if quiet {
         Decision::FallsAsleep
     } else {
         Decision::Awake
+    }
+}
+
+/// A sleeper's decision from its net force (`force` evaluated, plus its frozen force). For
+/// its first quarter window asleep it takes its reference, the mean net force it feels held
+/// at rest (waking only to a blow of a quarter window's worth of the wake limit); afterwards
+/// it wakes when the running mean of its departure from that reference
+/// exceeds the wake limit. Why not the force of the window it fell asleep at: held where it
+/// happens to be mid-vibration, a grain deep in a bed feels an elastic and a damping force
+/// that its window's mean (≈ 0) does not have, several of its weights; measured from that
+/// mean, half of a resting dry bed woke within 0.01 s of falling asleep, over and over
+/// (`results/BENCH.md`, session 22).
+fn sleeper(e: Entry<'_>, x: &Vec3, force: &Vec3, limits: &Limits, calm_steps: u32) -> Decision {
+    let net = force + e.frozen;
+    // While asleep, `calm` counts the steps of the reference's mean.
+    let quarter = (calm_steps / 4).max(1);
+    if *e.calm < quarter {
+        // Meanwhile a blow that the running mean would take in one step (a grain driven into
+        // it by a tool: a quarter window is millimetres of travel) wakes it at once.
+        let blow = limits.wake_force * f64::from(quarter);
+        if *e.calm > 0 && (net - *e.reference).norm_squared() > blow * blow {
+            restart(e, x);
+            return Decision::Wakes;
+        }
+        *e.calm += 1;
+        *e.reference += (net - *e.reference) / f64::from(*e.calm);
+        *e.departure = Vec3::zeros();
+        return Decision::Asleep;
+    }
+    // A running mean over a quarter of the window.
+    let a = 1.0 / f64::from(quarter);
+    *e.departure += (net - *e.reference - *e.departure) * a;
+    if e.departure.norm_squared() > limits.wake_force * limits.wake_force {
+        restart(e, x);
+        Decision::Wakes
+    } else {
+        Decision::Asleep
     }
 }
 
@@ -303,20 +332,9 @@ pub(crate) fn decide_by_region(
             restart(e, x);
             Decision::Wakes
         }
-        (true, false) => {
-            // The wake rule of a sleeper, as in `decide`.
-            let a = 4.0 / f64::from(calm_steps.max(4));
-            *e.departure += (force + e.frozen - *e.reference - *e.departure) * a;
-            if e.departure.norm_squared() > limits.wake_force * limits.wake_force {
-                restart(e, x);
-                Decision::Wakes
-            } else {
-                Decision::Asleep
-            }
-        }
+        // The wake rule of a sleeper, as in `decide`.
+        (true, false) => sleeper(e, x, force, limits, calm_steps),
         (false, false) if freeze => {
-            *e.reference = *force;
-            *e.departure = Vec3::zeros();
             restart(e, x);
             Decision::FallsAsleep
         }
@@ -408,6 +426,8 @@ mod tests {
         let mut st = SleepState::awake(&[Vec3::zeros()]);
         st.status[0] = ASLEEP;
         st.reference[0] = Vec3::new(0.0, 0.0, 0.2e-3);
+        // Its reference taken already (a quarter window asleep).
+        st.calm[0] = (calm_steps / 4).max(1);
         st.frozen[0] = Vec3::new(0.0, 0.0, frozen);
         (1..=steps).find(|&k| {
             decide(
@@ -443,6 +463,46 @@ mod tests {
             }
         };
         assert_eq!(wakes_at(alternating, 0.0, false, 400, 200), None);
+    }
+
+    #[test]
+    fn a_sleeper_measures_its_departure_from_the_force_it_feels_held_not_from_its_window() {
+        // Calm over the window (mean force 0), but held it feels a whole weight (9.81 mN: the
+        // elastic and damping force of its vibration), beyond the wake limit of 2.94 mN.
+        let limits = Limits::new(&S, 9.81, 0.004, 1e-3);
+        let mut st = SleepState::awake(&[Vec3::zeros()]);
+        let step = |st: &mut SleepState, fz: f64| {
+            decide(
+                entry(st),
+                &Vec3::zeros(),
+                &Vec3::zeros(),
+                &Vec3::new(0.0, 0.0, fz),
+                0.004,
+                &limits,
+                40,
+                40.0 * DT,
+                false,
+            )
+        };
+        let mut d = Decision::Awake;
+        for k in 1..=40 {
+            d = step(&mut st, if k % 2 == 0 { 9.81e-3 } else { -9.81e-3 });
+        }
+        assert_eq!(d, Decision::FallsAsleep);
+        st.status[0] = ASLEEP;
+        // Held: 9.81 mN, give or take the vibration of awake neighbours (± 2 mN).
+        let held = |k: usize| 9.81e-3 + if k.is_multiple_of(2) { 2e-3 } else { -2e-3 };
+        for k in 0..200 {
+            assert_eq!(step(&mut st, held(k)), Decision::Asleep, "step {k}");
+        }
+        assert!(
+            (st.reference[0].z - 9.81e-3).abs() < 0.3e-3,
+            "{:?}",
+            st.reference[0]
+        );
+        // A push of 0.4 weights on top wakes it within a few quarter windows.
+        let woke = (0..40).position(|k| step(&mut st, held(k) + 3.9e-3) == Decision::Wakes);
+        assert!(matches!(woke, Some(k) if k > 5), "{woke:?}");
     }
 
     #[test]
