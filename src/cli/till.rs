@@ -12,11 +12,13 @@ use subsoil::experiment::{
 };
 use subsoil::scenario::soil_bin::bed::Bed;
 use subsoil::scenario::soil_bin::outputs::{
-    FinishedCase, VtkSeriesWriter, finished_case, read_forces_csv, write_particles,
-    write_stored_pass, write_till_outputs,
+    AwakeRow, FinishedCase, VtkSeriesWriter, finished_case, read_forces_csv,
+    write_awake_by_distance, write_particles, write_stored_pass, write_till_outputs,
 };
 use subsoil::scenario::soil_bin::pass_case::{PassRun, StoredPass};
-use subsoil::scenario::soil_bin::tool_pass::{PassEvent, TillResult, pass_identity, run_tool_pass};
+use subsoil::scenario::soil_bin::tool_pass::{
+    AWAKE_BAND_EDGES_M, PassEvent, TillResult, awake_by_distance, pass_identity, run_tool_pass,
+};
 
 #[derive(clap::Args, Debug)]
 pub struct TillArgs {
@@ -148,6 +150,7 @@ pub fn run_case(
     };
     let vtk_every = bed.spec.preset.vtk_interval_s;
     let mut next_vtk = 0.0;
+    let mut awake_rows = Vec::new();
     let mut vtk_error: Option<subsoil::Error> = None;
     let started = std::time::Instant::now();
     let observer = |PassEvent::Sample {
@@ -161,6 +164,14 @@ pub fn run_case(
             "t {:.3} s, {:.0} steps/s, draft {:.0} N",
             s.t_s, rate, -s.force_n[0]
         ));
+        if sim.sleep_settings().is_some() {
+            let tool = sim.meshes().len() - 1;
+            awake_rows.push(AwakeRow {
+                t_s: s.t_s,
+                tool_x_m: s.tool_x_m,
+                bands: awake_by_distance(sim, tool, &AWAKE_BAND_EDGES_M),
+            });
+        }
         if let Some(w) = vtk_writer.as_mut()
             && s.t_s + 1e-12 >= next_vtk
         {
@@ -190,6 +201,13 @@ pub fn run_case(
     }
     write_particles(&out.join("final_particles.vtp"), &outcome.sim)?;
     write_till_outputs(out, &outcome)?;
+    if !awake_rows.is_empty() {
+        write_awake_by_distance(
+            &out.join("awake_by_distance.csv"),
+            &AWAKE_BAND_EDGES_M,
+            &awake_rows,
+        )?;
+    }
     if let Err(e) = passes.put::<PassRun>(&inputs.key, Ok(&StoredPass::of(&outcome))) {
         eprintln!("warning: pass not stored in the result cache: {e}");
     }

@@ -22,3 +22,26 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
+
+/// Writes a CSV file of `header` and `rows` (through [`write_atomic`]).
+pub fn write_csv<H: AsRef<str>>(
+    path: &Path,
+    header: &[H],
+    rows: impl IntoIterator<Item = Vec<String>>,
+) -> Result<()> {
+    let err = |e: csv::Error| Error::Input {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(header.iter().map(|h| h.as_ref()))
+        .map_err(err)?;
+    for r in rows {
+        w.write_record(&r).map_err(err)?;
+    }
+    let bytes = w.into_inner().map_err(|e| Error::Input {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    write_atomic(path, &bytes)
+}

@@ -759,21 +759,7 @@ fn write_paired_csv(path: &Path, paired: &[PairedDifference]) -> Result<()> {
             format!("{:.6}", d.p),
         ]
     });
-    write_csv(path, &header, rows)
-}
-
-/// A CSV file of `header` and `rows`.
-fn write_csv(path: &Path, header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Result<()> {
-    let err = |e: csv::Error| Error::Input {
-        file: path.display().to_string(),
-        message: e.to_string(),
-    };
-    let mut w = csv::Writer::from_path(path).map_err(err)?;
-    w.write_record(header).map_err(err)?;
-    for r in rows {
-        w.write_record(&r).map_err(err)?;
-    }
-    w.flush().map_err(|e| Error::io(path, e))
+    crate::io::write_csv(path, &header, rows)
 }
 
 fn write_pooled_csv(path: &Path, pooled: &[PooledDifference]) -> Result<()> {
@@ -815,7 +801,7 @@ fn write_pooled_csv(path: &Path, pooled: &[PooledDifference]) -> Result<()> {
             format!("{:.6}", d.p),
         ]
     });
-    write_csv(path, &header, rows)
+    crate::io::write_csv(path, &header, rows)
 }
 
 /// What a difference's interval says of design − CSS.

@@ -47,20 +47,64 @@ impl VtkSeriesWriter {
     }
 }
 
-/// Particles as a `.vtp` with radius, velocity, layer and marker arrays.
+/// Particles as a `.vtp` with radius, velocity, layer and marker arrays, and with sleeping
+/// particles on, an `asleep` array (1 asleep, 0 awake).
 pub fn write_particles(path: &Path, sim: &Simulation) -> Result<()> {
     let p = &sim.particles();
     let points: Vec<[f64; 3]> = p.position.iter().map(|v| (*v).into()).collect();
-    write_points_vtp(
-        path,
-        &points,
-        &[
-            DataArray::f64("radius_m", p.radius.clone()),
-            DataArray::from_vec3s("velocity_m_s", &p.velocity),
-            DataArray::i32("layer", p.tag.iter().map(|&t| layer_of(t) as i32).collect()),
-            DataArray::u8("marker", markers(sim).iter().map(|&m| m as u8).collect()),
-        ],
-    )
+    let mut arrays = vec![
+        DataArray::f64("radius_m", p.radius.clone()),
+        DataArray::from_vec3s("velocity_m_s", &p.velocity),
+        DataArray::i32("layer", p.tag.iter().map(|&t| layer_of(t) as i32).collect()),
+        DataArray::u8("marker", markers(sim).iter().map(|&m| m as u8).collect()),
+    ];
+    if sim.sleep_settings().is_some() {
+        arrays.push(DataArray::u8(
+            "asleep",
+            (0..p.len()).map(|i| u8::from(sim.is_asleep(i))).collect(),
+        ));
+    }
+    write_points_vtp(path, &points, &arrays)
+}
+
+/// One row of `awake_by_distance.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AwakeRow {
+    /// Time of the force record, s.
+    pub t_s: f64,
+    /// The tool tip's position along travel, m.
+    pub tool_x_m: f64,
+    /// (awake, all) particles per band ([`super::tool_pass::awake_by_distance`]).
+    pub bands: Vec<(usize, usize)>,
+}
+
+/// Writes `awake_by_distance.csv`: per force record its time, the tool tip's position and
+/// the awake fraction of the particles in each band of plan distance from the tip (`edges_m`,
+/// from [`super::tool_pass::awake_by_distance`]; a band without particles is left empty).
+pub fn write_awake_by_distance(path: &Path, edges_m: &[f64], rows: &[AwakeRow]) -> Result<()> {
+    let mut header = vec!["t_s".to_string(), "tool_x_mm".to_string()];
+    for w in edges_m.windows(2) {
+        header.push(format!("awake_{:.0}_{:.0}_mm", w[0] * 1e3, w[1] * 1e3));
+    }
+    header.push(format!(
+        "awake_beyond_{:.0}_mm",
+        edges_m.last().copied().unwrap_or(0.0) * 1e3
+    ));
+    let body: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| {
+            let mut row = vec![format!("{:.4}", r.t_s), format!("{:.1}", r.tool_x_m * 1e3)];
+            row.extend(r.bands.iter().map(|&(awake, all)| {
+                if all == 0 {
+                    String::new()
+                } else {
+                    format!("{:.4}", awake as f64 / all as f64)
+                }
+            }));
+            row
+        })
+        .collect();
+    crate::io::write_csv(path, &header, body)
 }
 
 /// Columns of `forces.csv`, one row per force record.

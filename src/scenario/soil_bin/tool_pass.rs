@@ -468,6 +468,27 @@ fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<K
     })
 }
 
+/// Band edges of [`awake_by_distance`], m: where sleeping soil stays asleep during a pass.
+pub const AWAKE_BAND_EDGES_M: [f64; 6] = [0.0, 0.1, 0.2, 0.3, 0.4, 0.6];
+
+/// For each band of plan distance (x, y) from the tip of tool `tool` between consecutive
+/// `edges_m`, and one beyond the last edge: (awake, all) particles. Where the pass's
+/// disturbance stops waking soil (issue 21: what sleeping could save, and where).
+pub fn awake_by_distance(sim: &Simulation, tool: usize, edges_m: &[f64]) -> Vec<(usize, usize)> {
+    let tip = sim.meshes()[tool].torque_reference;
+    let mut bands = vec![(0, 0); edges_m.len()];
+    for (i, x) in sim.particles().position.iter().enumerate() {
+        let d = ((x.x - tip.x).powi(2) + (x.y - tip.y).powi(2)).sqrt();
+        // The band whose lower edge is the last one at or below d.
+        let Some(b) = edges_m.iter().rposition(|&e| e <= d) else {
+            continue;
+        };
+        bands[b].1 += 1;
+        bands[b].0 += usize::from(!sim.is_asleep(i));
+    }
+    bands
+}
+
 /// Runs (or resumes) a tool pass. `parts` labels each triangle of `mesh` with its tool part
 /// (empty: no split). `resume` is where the pass checkpoints; `None` disables it.
 /// `observer` receives a [`PassEvent`] after every save interval.
