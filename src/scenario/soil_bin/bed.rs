@@ -101,6 +101,17 @@ pub fn prepared_bed(
     dir: &Path,
     mut observer: impl Observer<Event>,
 ) -> Result<Bed> {
+    prepared_bed_with(spec, seed, dir, &mut |e| observer.observe(e))
+}
+
+/// [`prepared_bed`] with the observer behind a reference: a tiled bed prepares its source
+/// through the same function.
+fn prepared_bed_with(
+    spec: &BinSpec,
+    seed: u64,
+    dir: &Path,
+    mut observer: &mut dyn FnMut(Event),
+) -> Result<Bed> {
     let path = Bed::cache_path(dir, &spec.name, seed);
     if path.exists() {
         match Bed::load(&path) {
@@ -127,6 +138,12 @@ pub fn prepared_bed(
             ))),
             Err(e) => observer.observe(Event::Warning(format!("{e}; preparing the bed again"))),
         }
+    }
+    if let Some(t) = &spec.tiling {
+        let source = prepared_bed_with(&t.source, seed, dir, observer)?;
+        let bed = tile_bed(&source, spec, t.nx, t.ny, &mut |e| observer(e))?;
+        bed.save(&path)?;
+        return Ok(bed);
     }
     let partial = path.with_extension("bed.partial");
     let bed = prepare_bed(spec, seed, Some(&partial), observer)?;
@@ -329,18 +346,7 @@ pub fn prepare_bed(
     let bed_depth = surface - floor_z;
     settle(&mut sim, 0.05, 0.05, &mut observer)?;
 
-    // Marker columns in the plough layer, on a grid.
-    let spacing = spec.preset.marker_spacing_mm * 1e-3;
-    for i in 0..sim.particles().len() {
-        let p = sim.particles().position[i];
-        let near = |c: f64| {
-            let m = (c / spacing).round() * spacing;
-            (c - m).abs() < r
-        };
-        if layer_of(sim.particles().tag[i]) == 0 && near(p.x) && near(p.y) && p.x > spacing * 0.5 {
-            sim.particles_mut().tag[i] |= MARKER_BIT;
-        }
-    }
+    mark_columns(&mut sim, spec.preset.marker_spacing_mm * 1e-3, r);
 
     let mut layers = layer_report(&sim, &model, l * w, 4.0 * r, -bed_depth);
     for (report, c) in layers.iter_mut().zip(compaction) {
@@ -355,6 +361,108 @@ pub fn prepare_bed(
         sim,
         layers,
         bed_depth_m: bed_depth,
+        settle_time_s,
+    })
+}
+
+/// Tags the marker columns in the plough layer: the particles within a radius `r` of a grid
+/// line every `spacing` in x and in y (the column at the entry wall left out).
+fn mark_columns(sim: &mut Simulation, spacing: f64, r: f64) {
+    for i in 0..sim.particles().len() {
+        let p = sim.particles().position[i];
+        let near = |c: f64| {
+            let m = (c / spacing).round() * spacing;
+            (c - m).abs() < r
+        };
+        if layer_of(sim.particles().tag[i]) == 0 && near(p.x) && near(p.y) && p.x > spacing * 0.5 {
+            sim.particles_mut().tag[i] |= MARKER_BIT;
+        }
+    }
+}
+
+/// The bed of `spec` made of `nx` × `ny` copies of `source` laid side by side in plan: every
+/// particle copied at rest (contact histories start afresh, as after the trim), the walls
+/// between the copies gone, marker columns tagged on the larger grid, then settled for at most
+/// the preset's `settle_max_s` (at least 0.05 s) so that the seams close. Where two copies
+/// meet, both faces were packed against a wall: the seam is a plane slightly looser than the
+/// bulk, reported in the layers' densities like any other looseness.
+pub fn tile_bed(
+    source: &Bed,
+    spec: &BinSpec,
+    nx: u32,
+    ny: u32,
+    observer: &mut dyn Observer<Event>,
+) -> Result<Bed> {
+    let (l, w) = (source.spec.length(), source.spec.width());
+    let (big_l, big_w) = (l * f64::from(nx), w * f64::from(ny));
+    let cfg = source.sim.config();
+    let mut big = cfg.clone();
+    big.domain_min.x = cfg.domain_min.x.min(-0.5);
+    big.domain_max.x = cfg.domain_max.x + big_l - l;
+    big.domain_min.y = cfg.domain_min.y - 0.5 * (big_w - w);
+    big.domain_max.y = cfg.domain_max.y + 0.5 * (big_w - w);
+    let mut sim = Simulation::new(big, source.sim.materials().clone())?;
+    for wall in source.sim.walls() {
+        let mut wall = wall.clone();
+        wall.force = Vec3::zeros();
+        // The entry wall (normal +x) and the floor stay; the far and side walls move out.
+        if wall.normal.x < -0.5 {
+            wall.point.x = big_l;
+        } else if wall.normal.y > 0.5 {
+            wall.point.y = -0.5 * big_w;
+        } else if wall.normal.y < -0.5 {
+            wall.point.y = 0.5 * big_w;
+        }
+        sim.add_wall(wall);
+    }
+    let p = source.sim.particles();
+    for i in 0..nx {
+        for j in 0..ny {
+            let shift = Vec3::new(
+                f64::from(i) * l,
+                -0.5 * big_w + (f64::from(j) + 0.5) * w,
+                0.0,
+            );
+            for k in 0..p.len() {
+                sim.add_particle(
+                    p.position[k] + shift,
+                    p.radius[k],
+                    usize::from(p.material[k]),
+                    p.tag[k] & !MARKER_BIT,
+                )?;
+            }
+        }
+    }
+    sim.sort_spatially();
+    observer.observe(Event::Note(format!(
+        "{}: {} particles, {nx} × {ny} copies of the {} bed (seed {}), settling the seams",
+        spec.name,
+        sim.particles().len(),
+        source.spec.name,
+        source.seed
+    )));
+    settle(&mut sim, spec.preset.settle_max_s.max(0.05), 0.05, observer)?;
+    let r = spec.radius();
+    mark_columns(&mut sim, spec.preset.marker_spacing_mm * 1e-3, r);
+    let mut layers = layer_report(
+        &sim,
+        &source.model,
+        big_l * big_w,
+        4.0 * r,
+        -source.bed_depth_m,
+    );
+    for (report, from) in layers.iter_mut().zip(&source.layers) {
+        report.compaction_mm = from.compaction_mm;
+    }
+    let settle_time_s = source.settle_time_s + sim.time();
+    sim.set_clock(0.0, 0);
+    Ok(Bed {
+        spec: spec.clone(),
+        model: source.model.clone(),
+        seed: source.seed,
+        sim,
+        layers,
+        bed_depth_m: source.bed_depth_m,
         settle_time_s,
     })
 }

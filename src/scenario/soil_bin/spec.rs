@@ -94,6 +94,39 @@ pub struct PresetEntry {
     /// absent: one bed, seed 1 (or the command line's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bed_seeds: Option<Vec<u64>>,
+    /// The bed is another preset's bed repeated in plan (a study-size bin without the hours of
+    /// raining and pressing a bed that large); absent: the bed is prepared layer by layer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tiled_from: Option<TiledFrom>,
+}
+
+/// A bed made of `nx` × `ny` copies of another preset's bed (`docs/physics.md#soil-bin`): the
+/// copies are laid side by side in plan, the walls between them removed, and the whole settled
+/// briefly. The preset's plan must be the source's times the counts, its depth, layers and
+/// particle size the source's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TiledFrom {
+    /// The bin file of the source preset, relative to the project root; absent: this file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bin: Option<String>,
+    /// The source preset.
+    pub preset: String,
+    /// Copies along travel.
+    pub nx: u32,
+    /// Copies across.
+    pub ny: u32,
+}
+
+/// A resolved [`TiledFrom`]: the source preset loaded.
+#[derive(Debug, Clone)]
+pub struct Tiling {
+    /// The source preset.
+    pub source: Box<BinSpec>,
+    /// Copies along travel.
+    pub nx: u32,
+    /// Copies across.
+    pub ny: u32,
 }
 
 /// A frozen far field for a tool pass (`docs/physics.md#sleeping-particles`): at the pass's
@@ -143,6 +176,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
         let rolling_model = take(&mut map, "rolling_model")?.unwrap_or_default();
         let active_window = take(&mut map, "active_window")?;
         let bed_seeds = take(&mut map, "bed_seeds")?;
+        let tiled_from = take(&mut map, "tiled_from")?;
         let preset =
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
         Ok(Self {
@@ -153,6 +187,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
             pass_rolling_model,
             active_window,
             bed_seeds,
+            tiled_from,
         })
     }
 }
@@ -185,6 +220,10 @@ pub struct BinSpec {
     /// A comparison's replicate beds (not stored with a bed; see [`PresetEntry`]).
     #[serde(skip)]
     pub bed_seeds: Option<Vec<u64>>,
+    /// How the bed is made when it repeats another preset's (not stored with a bed: the
+    /// bed's own values say what it is; see [`PresetEntry`]).
+    #[serde(skip)]
+    pub tiling: Option<Tiling>,
 }
 
 impl BinPreset {
@@ -232,6 +271,7 @@ impl BinSpec {
             pass_rolling_model,
             active_window,
             bed_seeds,
+            tiled_from,
         } = entry;
         if let Some(seeds) = &bed_seeds {
             let mut sorted = seeds.clone();
@@ -270,9 +310,90 @@ impl BinSpec {
             rolling_model,
             active_window,
             bed_seeds,
+            tiling: None,
         };
         spec.validate(&path.display().to_string())?;
-        Ok(spec)
+        let tiling = match tiled_from {
+            Some(t) => Some(spec.resolve_tiling(path, root, &t)?),
+            None => None,
+        };
+        Ok(BinSpec { tiling, ..spec })
+    }
+
+    /// Loads the source preset of a tiled bed and checks that the copies make this bin.
+    fn resolve_tiling(&self, path: &Path, root: &Path, t: &TiledFrom) -> Result<Tiling> {
+        let file = path.display().to_string();
+        let field = |f: &str| format!("presets.{}.tiled_from.{f}", self.name);
+        let bin = t.bin.as_ref().map_or(path.to_path_buf(), |b| root.join(b));
+        if t.nx == 0 || t.ny == 0 || t.nx * t.ny < 2 {
+            return Err(Error::field(
+                &file,
+                field("nx"),
+                format!(
+                    "nx = {}, ny = {}: give at least one copy each way and two in all",
+                    t.nx, t.ny
+                ),
+            ));
+        }
+        if bin == path && t.preset == self.name {
+            return Err(Error::field(
+                &file,
+                field("preset"),
+                "names the preset itself",
+            ));
+        }
+        let source = BinSpec::load(&bin, &t.preset)?;
+        if source.tiling.is_some() {
+            return Err(Error::field(
+                &file,
+                field("preset"),
+                format!("{} is tiled itself; tile a prepared bed", t.preset),
+            ));
+        }
+        let (p, s) = (&self.preset, &source.preset);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(1.0);
+        let mismatch = [
+            ("length_mm", p.length_mm, s.length_mm * f64::from(t.nx)),
+            ("width_mm", p.width_mm, s.width_mm * f64::from(t.ny)),
+            ("depth_mm", p.depth_mm, s.depth_mm),
+            (
+                "particle_radius_mm",
+                p.particle_radius_mm,
+                s.particle_radius_mm,
+            ),
+            (
+                "time_step_fraction",
+                p.time_step_fraction,
+                s.time_step_fraction,
+            ),
+        ]
+        .into_iter()
+        .find(|&(_, a, b)| !close(a, b));
+        if let Some((name, a, b)) = mismatch {
+            return Err(Error::field(
+                &file,
+                format!("presets.{}.{name}", self.name),
+                format!("is {a}; {} copies of {} make {b}", t.nx * t.ny, t.preset),
+            ));
+        }
+        if p.layer_bottoms_mm != s.layer_bottoms_mm
+            || self.soil_model_path != source.soil_model_path
+            || self.rolling_model != source.rolling_model
+        {
+            return Err(Error::field(
+                &file,
+                format!("presets.{}", self.name),
+                format!(
+                    "its layers, soil model and rolling model must be those of {}, the preset it tiles",
+                    t.preset
+                ),
+            ));
+        }
+        Ok(Tiling {
+            source: Box::new(source),
+            nx: t.nx,
+            ny: t.ny,
+        })
     }
 
     /// The same preset with another soil model (a calibrated material file): the preset's name
@@ -504,5 +625,40 @@ mod tests {
         assert!(renamed.same_bed(&plain.preset));
         renamed.length_mm += 1.0;
         assert!(!renamed.same_bed(&plain.preset));
+    }
+
+    /// The bin file with `tiny` tiled from `half`, tiny's values at `length_mm` (the tiling
+    /// `tiled` written into tiny).
+    fn tiled_file(length_mm: f64, tiled: &str) -> String {
+        let text = file_with("");
+        let file: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let mut half = file["presets"]["tiny"].clone();
+        half["length_mm"] = serde_json::json!(length_mm);
+        text.replacen(
+            "\"tiny\": {",
+            &format!("\"half\": {half}, \"tiny\": {{ \"tiled_from\": {tiled},"),
+            1,
+        )
+    }
+
+    #[test]
+    fn a_tiled_bed_names_a_source_whose_copies_make_the_bin() {
+        let two = r#"{ "preset": "half", "nx": 2, "ny": 1 }"#;
+        let spec = load(&tiled_file(200.0, two)).unwrap();
+        let t = spec.tiling.as_ref().expect("tiled");
+        assert_eq!((t.source.name.as_str(), t.nx, t.ny), ("half", 2, 1));
+        assert_eq!(t.source.preset.length_mm, 200.0);
+        // Not stored with the bed: its values say what it is.
+        assert_eq!(spec.preset, load(&file_with("")).unwrap().preset);
+        for (length, tiled, says) in [
+            (250.0, two, "length_mm"),
+            (200.0, r#"{ "preset": "half", "nx": 1, "ny": 1 }"#, "nx"),
+            (200.0, r#"{ "preset": "tiny", "nx": 2, "ny": 1 }"#, "itself"),
+            (200.0, r#"{ "preset": "none", "nx": 2, "ny": 1 }"#, "none"),
+            (200.0, r#"{ "preset": "half", "nx": 2 }"#, "ny"),
+        ] {
+            let e = load(&tiled_file(length, tiled)).unwrap_err().to_string();
+            assert!(e.contains(says), "{tiled}: {e}");
+        }
     }
 }
