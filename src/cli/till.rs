@@ -169,6 +169,7 @@ pub fn run_case(
             awake_rows.push(AwakeRow {
                 t_s: s.t_s,
                 tool_x_m: s.tool_x_m,
+                wall_s: started.elapsed().as_secs_f64(),
                 bands: awake_by_distance(sim, tool, &AWAKE_BAND_EDGES_M),
             });
         }

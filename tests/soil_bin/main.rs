@@ -320,6 +320,34 @@ fn bad_input_gives_clear_errors() {
 }
 
 #[test]
+fn a_pass_too_short_to_leave_passed_soil_is_refused_before_it_runs() {
+    // 0.1 s at 5 km/h: immersed, but the plate's front only 130 mm in, short of the 148 mm
+    // the disturbance slabs need (100 mm clear of the entry, the plate and two diameters).
+    let mut short = bed().clone();
+    short.spec.preset.max_duration_s = 0.1;
+    let mut records = 0;
+    let mut count = |_: PassEvent<'_>| records += 1;
+    let Err(e) = run_tool_pass(
+        &short,
+        "plate",
+        &plate(0.1, 0.06),
+        &[],
+        0.06,
+        5.0,
+        None,
+        &mut count,
+    ) else {
+        panic!("the pass ran");
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("no soil behind the tool") && e.contains("max_duration_s"),
+        "{e}"
+    );
+    assert_eq!(records, 0, "refused before the first step");
+}
+
+#[test]
 fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
     let mesh = plate(0.1, 0.06);
     let awake = pass(&mesh, 0.06, 5.0);
@@ -342,7 +370,10 @@ fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
     let se = |r: &TillResult| r.draft_se_n.expect("steady window SE");
     let diff = on.result.draft_n - awake.result.draft_n;
     let se_diff = se(&on.result).hypot(se(&awake.result));
-    assert!(diff.abs() < 2.0 * se_diff, "draft on − off {diff:.1} ± {se_diff:.1} N");
+    assert!(
+        diff.abs() < 2.0 * se_diff,
+        "draft on − off {diff:.1} ± {se_diff:.1} N"
+    );
     let ratio = on.result.draft_n / awake.result.draft_n;
     assert!((0.5..1.5).contains(&ratio), "draft on/off {ratio}");
     // The records say how many were awake, in the CSV too.
@@ -363,6 +394,7 @@ fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
     let row = |t_s: f64| AwakeRow {
         t_s,
         tool_x_m: t_s,
+        wall_s: t_s,
         bands: bands.clone(),
     };
     let rows = vec![row(0.01), row(0.02)];
@@ -371,12 +403,12 @@ fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 3);
     assert!(
-        lines[0].starts_with("t_s,tool_x_mm,awake_0_100_mm,"),
+        lines[0].starts_with("t_s,tool_x_mm,wall_s,awake_0_100_mm,"),
         "{}",
         lines[0]
     );
     assert!(lines[0].ends_with(",awake_beyond_600_mm"), "{}", lines[0]);
-    assert_eq!(lines[1].split(',').count(), 2 + AWAKE_BAND_EDGES_M.len());
+    assert_eq!(lines[1].split(',').count(), 3 + AWAKE_BAND_EDGES_M.len());
 }
 
 #[test]

@@ -74,15 +74,22 @@ pub struct AwakeRow {
     pub t_s: f64,
     /// The tool tip's position along travel, m.
     pub tool_x_m: f64,
+    /// Wall-clock seconds since the pass started (in this process: a resumed pass counts from
+    /// its resumption), for the cost of each stretch of the pass.
+    pub wall_s: f64,
     /// (awake, all) particles per band ([`super::tool_pass::awake_by_distance`]).
     pub bands: Vec<(usize, usize)>,
 }
 
-/// Writes `awake_by_distance.csv`: per force record its time, the tool tip's position and
-/// the awake fraction of the particles in each band of plan distance from the tip (`edges_m`,
+/// Writes `awake_by_distance.csv`: per force record its time, the tool tip's position, the
+/// wall-clock time so far and the awake fraction of the particles in each band of plan distance from the tip (`edges_m`,
 /// from [`super::tool_pass::awake_by_distance`]; a band without particles is left empty).
 pub fn write_awake_by_distance(path: &Path, edges_m: &[f64], rows: &[AwakeRow]) -> Result<()> {
-    let mut header = vec!["t_s".to_string(), "tool_x_mm".to_string()];
+    let mut header = vec![
+        "t_s".to_string(),
+        "tool_x_mm".to_string(),
+        "wall_s".to_string(),
+    ];
     for w in edges_m.windows(2) {
         header.push(format!("awake_{:.0}_{:.0}_mm", w[0] * 1e3, w[1] * 1e3));
     }
@@ -93,7 +100,11 @@ pub fn write_awake_by_distance(path: &Path, edges_m: &[f64], rows: &[AwakeRow]) 
     let body: Vec<Vec<String>> = rows
         .iter()
         .map(|r| {
-            let mut row = vec![format!("{:.4}", r.t_s), format!("{:.1}", r.tool_x_m * 1e3)];
+            let mut row = vec![
+                format!("{:.4}", r.t_s),
+                format!("{:.1}", r.tool_x_m * 1e3),
+                format!("{:.2}", r.wall_s),
+            ];
             row.extend(r.bands.iter().map(|&(awake, all)| {
                 if all == 0 {
                     String::new()

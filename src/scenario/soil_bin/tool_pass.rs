@@ -458,14 +458,38 @@ fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<K
             ),
         });
     }
-    Ok(Kinematics {
+    let k = Kinematics {
         speed,
         start_shift,
         length_x,
         half_width: 0.5 * width,
         t_end,
         t_immersed,
-    })
+    };
+    // Refused now, not after the pass: the tip's front starts the clearance outside the entry.
+    disturbance_range(bed, &k, speed * t_end - p.tool_start_clearance_mm * 1e-3)?;
+    Ok(k)
+}
+
+/// The stretch along travel whose soil the tool has wholly passed, clear of the entry, when
+/// its tip's front is at `tip_x`: where the disturbance is measured.
+fn disturbance_range(bed: &Bed, k: &Kinematics, tip_x: f64) -> Result<(f64, f64)> {
+    let d = 2.0 * bed.spec.radius();
+    let x_a = (k.length_x + 2.0 * d).max(0.25 * bed.spec.length());
+    let x_b = tip_x - k.length_x - 2.0 * d;
+    if x_b <= x_a + 2.0 * d {
+        return Err(Error::Input {
+            file: "soil bin".into(),
+            message: format!(
+                "the {} bin leaves no soil behind the tool to measure disturbance on ({:.0} mm of travel: the tool's {:.0} mm and {:.0} mm clear of the entry need more); use a longer preset or a longer max_duration_s",
+                bed.spec.name,
+                (tip_x + bed.spec.preset.tool_start_clearance_mm * 1e-3) * 1e3,
+                k.length_x * 1e3,
+                x_a * 1e3
+            ),
+        });
+    }
+    Ok((x_a, x_b))
 }
 
 /// Band edges of [`awake_by_distance`], m: where sleeping soil stays asleep during a pass.
@@ -682,17 +706,7 @@ pub fn run_tool_pass(
     let before: Vec<Vec3> = bed.sim.particles().position.clone();
     let tip_x = sim.meshes()[tool_index].torque_reference.x;
     let d = 2.0 * bed.spec.radius();
-    let x_a = (k.length_x + 2.0 * d).max(0.25 * bed.spec.length());
-    let x_b = tip_x - k.length_x - 2.0 * d;
-    if x_b <= x_a + 2.0 * d {
-        return Err(Error::Input {
-            file: "soil bin".into(),
-            message: format!(
-                "the {} bin leaves no soil behind the tool to measure disturbance on; use a longer preset",
-                bed.spec.name
-            ),
-        });
-    }
+    let (x_a, x_b) = disturbance_range(bed, &k, tip_x)?;
     let n_slabs = (((x_b - x_a) / (2.0 * d)).floor() as usize).clamp(1, 5);
     let step = (x_b - x_a) / n_slabs as f64;
     let slabs: Vec<(f64, f64)> = (0..n_slabs)
