@@ -141,7 +141,7 @@ fn prepared_bed_with(
     }
     if let Some(t) = &spec.tiling {
         let source = prepared_bed_with(&t.source, seed, dir, observer)?;
-        let bed = tile_bed(&source, spec, t.nx, t.ny, &mut |e| observer(e))?;
+        let bed = tile_bed(&source, spec, t.nx, t.ny, &mut observer)?;
         bed.save(&path)?;
         return Ok(bed);
     }
