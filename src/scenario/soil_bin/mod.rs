@@ -10,5 +10,6 @@ pub mod outputs;
 pub mod paired;
 pub mod pass_case;
 pub mod spec;
+pub mod steady_rule;
 pub mod steady_window;
 pub mod tool_pass;

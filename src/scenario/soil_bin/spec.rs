@@ -94,6 +94,10 @@ pub struct PresetEntry {
     /// absent: one bed, seed 1 (or the command line's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bed_seeds: Option<Vec<u64>>,
+    /// A pass ends once it is steady (`docs/convergence.md`) and its draft's standard error is
+    /// small enough, or at the travel limit; absent: it runs to the travel limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub until_steady: Option<UntilSteady>,
     /// The bed is another preset's bed repeated in plan (a study-size bin without the hours of
     /// raining and pressing a bed that large); absent: the bed is prepared layer by layer.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -116,6 +120,46 @@ pub struct TiledFrom {
     pub nx: u32,
     /// Copies across.
     pub ny: u32,
+}
+
+/// When a pass may end before its travel limit (`docs/convergence.md`): once a window ending
+/// at the tool passes the steady rule and the draft's standard error over it is at most
+/// `se_fraction` of its mean.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UntilSteady {
+    /// Largest standard error of the steady draft, as a fraction of it (*default* 0.02).
+    #[serde(default = "UntilSteady::default_se_fraction")]
+    pub se_fraction: f64,
+}
+
+impl UntilSteady {
+    fn default_se_fraction() -> f64 {
+        0.02
+    }
+
+    /// Checks that the fraction lies in (0, 0.5].
+    pub fn validate(&self, source: &str) -> Result<()> {
+        if !(self.se_fraction.is_finite() && self.se_fraction > 0.0 && self.se_fraction <= 0.5) {
+            return Err(Error::field(
+                source,
+                "until_steady.se_fraction",
+                format!(
+                    "is {}; must lie in (0, 0.5] (0.02: a standard error of 2 % of the draft)",
+                    self.se_fraction
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Default for UntilSteady {
+    fn default() -> Self {
+        Self {
+            se_fraction: Self::default_se_fraction(),
+        }
+    }
 }
 
 /// A resolved [`TiledFrom`]: the source preset loaded.
@@ -176,6 +220,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
         let rolling_model = take(&mut map, "rolling_model")?.unwrap_or_default();
         let active_window = take(&mut map, "active_window")?;
         let bed_seeds = take(&mut map, "bed_seeds")?;
+        let until_steady = take(&mut map, "until_steady")?;
         let tiled_from = take(&mut map, "tiled_from")?;
         let preset =
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
@@ -187,6 +232,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
             pass_rolling_model,
             active_window,
             bed_seeds,
+            until_steady,
             tiled_from,
         })
     }
@@ -220,6 +266,10 @@ pub struct BinSpec {
     /// A comparison's replicate beds (not stored with a bed; see [`PresetEntry`]).
     #[serde(skip)]
     pub bed_seeds: Option<Vec<u64>>,
+    /// When a pass may end before its travel limit (not stored with a bed; see
+    /// [`PresetEntry`]).
+    #[serde(skip)]
+    pub until_steady: Option<UntilSteady>,
     /// How the bed is made when it repeats another preset's (not stored with a bed: the
     /// bed's own values say what it is; see [`PresetEntry`]).
     #[serde(skip)]
@@ -271,6 +321,7 @@ impl BinSpec {
             pass_rolling_model,
             active_window,
             bed_seeds,
+            until_steady,
             tiled_from,
         } = entry;
         if let Some(seeds) = &bed_seeds {
@@ -291,6 +342,9 @@ impl BinSpec {
         if let Some(w) = &active_window {
             w.validate(&path.display().to_string())?;
         }
+        if let Some(u) = &until_steady {
+            u.validate(&path.display().to_string())?;
+        }
         if let Some(f) = pass_time_step_fraction
             && !(f.is_finite() && f > 0.0 && f <= 0.4)
         {
@@ -310,6 +364,7 @@ impl BinSpec {
             rolling_model,
             active_window,
             bed_seeds,
+            until_steady,
             tiling: None,
         };
         spec.validate(&path.display().to_string())?;

@@ -191,19 +191,35 @@ pub fn steady_window(
         None => n - max_trim,
     };
 
-    let w = &x[start..end];
-    let count = w.len();
+    window_over(times_s, force_n, lo + start, lo + end)
+}
+
+/// The window of records `first..end` of `force_n(times_s)` with its statistics (a window
+/// chosen by another rule: the steady rule of [`super::steady_rule`]).
+pub fn window_over(
+    times_s: &[f64],
+    force_n: &[f64],
+    first: usize,
+    end: usize,
+) -> Result<SteadyWindow> {
+    if !(first < end && end <= force_n.len() && times_s.len() == force_n.len()) {
+        return Err(input_error(format!(
+            "records {first}..{end} of {} are not a window",
+            force_n.len()
+        )));
+    }
+    let w = &force_n[first..end];
     let mean = crate::stats::mean(w);
     let var = crate::stats::sample_variance(w, mean);
     let se = batch_means(w)?;
     Ok(SteadyWindow {
-        t0_s: times_s[lo + start],
-        t1_s: times_s[lo + end - 1],
+        t0_s: times_s[first],
+        t1_s: times_s[end - 1],
         mean_n: mean,
         sd_n: var.sqrt(),
-        n_samples: count,
-        first_index: lo + start,
-        end_index: lo + end,
+        n_samples: w.len(),
+        first_index: first,
+        end_index: end,
         se_n: se.se,
         se_df: se.df,
         se_conservative: se.conservative,

@@ -4,7 +4,8 @@
 
 use super::bed::{Bed, MARKER_BIT, layer_of};
 use super::disturbance::{DisturbanceConfig, DisturbanceReport, disturbance_metrics};
-use super::steady_window::{SteadyWindow, SteadyWindowOptions, steady_window};
+use super::steady_rule::{Steadiness, SteadyRule};
+use super::steady_window::{SteadyWindow, SteadyWindowOptions, steady_window, window_over};
 use crate::dem::ActiveRegion;
 use crate::dem::checkpoint;
 use crate::dem::mesh::{TriMesh, Vec3};
@@ -153,6 +154,24 @@ pub struct TillResult {
     /// without parts and in results written before the split existed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub parts: Option<Vec<PartForce>>,
+    /// What the steady rule says of the pass (`docs/convergence.md`); none in summaries
+    /// written before the rule existed (a comparison judges those from their records).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steadiness: Option<Steadiness>,
+    /// What ended the pass; none in summaries written before passes could end steady.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ended_by: Option<PassEnd>,
+}
+
+/// What ended a pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PassEnd {
+    /// The tool reached the travel limit (the far-wall margin or `max_duration_s`).
+    TravelLimit,
+    /// A window ending at the tool passed the steady rule with a small enough standard error
+    /// (the preset's `until_steady`).
+    Steady,
 }
 
 impl TillResult {
@@ -250,6 +269,11 @@ pub fn pass_inputs(
         "pass_time_step_fraction": pass.pass_time_step_fraction,
         "rolling_model": pass.pass_rolling_model.unwrap_or(bed.sim.config().rolling_model),
     });
+    let mut content = content;
+    // Added only when set, so that every pass run to its travel limit keeps its key.
+    if let Some(u) = pass.until_steady {
+        content["until_steady"] = serde_json::json!(u);
+    }
     h.bytes(content.to_string().as_bytes());
     h.bytes(&bed.seed.to_le_bytes());
     hash_tool(&mut h, design_name, mesh, working_depth_m, speed_kmh);
@@ -404,6 +428,8 @@ struct Kinematics {
     half_width: f64,
     t_end: f64,
     t_immersed: f64,
+    /// The tip's x where the pass starts, m.
+    start_tip_x: f64,
 }
 
 fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<Kinematics> {
@@ -465,6 +491,7 @@ fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<K
         half_width: 0.5 * width,
         t_end,
         t_immersed,
+        start_tip_x: hi.x + start_shift.x,
     };
     // Refused now, not after the pass: the tip's front starts the clearance outside the entry.
     disturbance_range(bed, &k, speed * t_end - p.tool_start_clearance_mm * 1e-3)?;
@@ -516,6 +543,9 @@ pub fn awake_by_distance(sim: &Simulation, tool: usize, edges_m: &[f64]) -> Vec<
 /// Runs (or resumes) a tool pass. `parts` labels each triangle of `mesh` with its tool part
 /// (empty: no split). `resume` is where the pass checkpoints; `None` disables it.
 /// `observer` receives a [`PassEvent`] after every save interval.
+///
+/// Stages: [`kinematics`] → [`start_or_resume`] → [`advance`] (records until the travel limit,
+/// or until steady where the preset asks) → [`draft_statistics`] → [`measure_disturbance`].
 #[allow(clippy::too_many_arguments)]
 pub fn run_tool_pass(
     bed: &Bed,
@@ -545,54 +575,159 @@ pub fn run_tool_pass(
         bed.seed,
         mesh.len()
     );
-    let steel = bed.model.steel_index();
     let started = std::time::Instant::now();
     let mut warnings = Vec::new();
-    let mut state = match resume
+    let mut state = start_or_resume(bed, design_name, mesh, &k, case, resume, &mut warnings)?;
+    let wall_before = state.wall_before_s;
+    let ended_by = advance(
+        bed,
+        &k,
+        parts,
+        &mut state,
+        resume,
+        &mut |s| {
+            s.wall_before_s = wall_before + started.elapsed().as_secs_f64();
+        },
+        &mut observer,
+    )?;
+    let wall_s = wall_before + started.elapsed().as_secs_f64();
+    let draft = draft_statistics(&k, &state.samples)?;
+    let sim = state.sim;
+    let before: Vec<Vec3> = bed.sim.particles().position.clone();
+    let (disturbance, dcfg) = measure_disturbance(bed, &k, &sim, &before, working_depth_m)?;
+    let m = &disturbance.mean;
+    let cloud_steps = state.cloud_steps.max(1) as f64;
+    let force_cloud: Vec<Vec3> = state.cloud.iter().map(|f| f / cloud_steps).collect();
+    let mut cloud_mesh = mesh.clone();
+    cloud_mesh.translate(&(k.start_shift + Vec3::new(k.speed * k.cloud_time(), 0.0, 0.0)));
+    if let Some(path) = resume {
+        std::fs::remove_file(path).ok();
+    }
+    let window = draft.window;
+    let result = TillResult {
+        design: design_name.into(),
+        speed_kmh,
+        draft_n: window.mean_n,
+        draft_sd_n: window.sd_n,
+        draft_se_n: Some(window.se_n),
+        draft_se_df: Some(window.se_df),
+        draft_se_conservative: Some(window.se_conservative),
+        vertical_n: draft.vertical_n,
+        vertical_se_n: Some(draft.vertical_se_n),
+        side_n: draft.side_n,
+        window_s: [window.t0_s, window.t1_s],
+        d: m.d,
+        q: m.q,
+        w: m.w,
+        at_mm2: m.at_m2 * 1e6,
+        ad_mm2: m.ad_m2 * 1e6,
+        ae_mm2: m.ae_m2 * 1e6,
+        ap_mm2: m.ap_m2 * 1e6,
+        apd_mm2: m.apd_m2 * 1e6,
+        preset: bed.spec.name.clone(),
+        seed: bed.seed,
+        particles: sim.particles().len(),
+        steps: sim.step_count(),
+        sim_time_s: sim.time(),
+        wall_s,
+        inputs,
+        parts: draft.parts,
+        steadiness: Some(draft.steadiness),
+        ended_by: Some(ended_by),
+    };
+    Ok(TillOutcome {
+        result,
+        samples: state.samples,
+        window,
+        disturbance,
+        sim,
+        before,
+        force_cloud,
+        cloud_mesh,
+        disturbance_config: dcfg,
+        warnings,
+    })
+}
+
+impl Kinematics {
+    /// The middle of the expected steady stretch, s: where the force cloud is averaged.
+    fn cloud_time(&self) -> f64 {
+        0.5 * (self.t_immersed + self.t_end)
+    }
+
+    /// The tool tip's travel from where it starts, m, at a record.
+    fn travel(&self, sample: &ForceSample) -> f64 {
+        sample.tool_x_m - self.start_tip_x
+    }
+}
+
+/// The pass's checkpoint if it is this case's, else a fresh pass: the bed with the tool
+/// outside its entry wall and the pass's own step, rolling model and sleep settings.
+fn start_or_resume(
+    bed: &Bed,
+    design_name: &str,
+    mesh: &TriMesh,
+    k: &Kinematics,
+    case: String,
+    resume: Option<&Path>,
+    warnings: &mut Vec<String>,
+) -> Result<PassState> {
+    match resume
         .filter(|p| p.exists())
         .map(checkpoint::load_state::<PassState>)
     {
-        Some(Ok(s)) if s.case == case => s,
-        other => {
-            if let Some(Err(e)) = other {
-                warnings.push(format!("{e}; starting the pass again"));
-            }
-            let mut sim = bed.sim.clone();
-            // A prescribed tool can drive soil against soil harder than gravity ever does;
-            // the guard is there to catch blow-ups, not jams.
-            sim.set_max_overlap_fraction(TOOL_PASS_OVERLAP_LIMIT);
-            let mut tool = mesh.clone();
-            tool.translate(&k.start_shift);
-            let (lo, hi) = tool.bounding_box();
-            let tip = Vec3::new(hi.x, 0.0, lo.z);
-            sim.add_mesh(MovingMesh::new(
-                design_name,
-                tool,
-                steel,
-                Motion::ConstantVelocity(Vec3::new(k.speed, 0.0, 0.0)),
-                tip,
-            ));
-            if let Some(f) = bed.spec.pass_time_step_fraction {
-                // The bed's own step scaled: both are fractions of the same Rayleigh step.
-                let dt = bed.sim.config().time_step * f / bed.spec.preset.time_step_fraction;
-                sim.set_time_step(dt)?;
-            }
-            if let Some(m) = bed.spec.pass_rolling_model {
-                sim.set_rolling_model(m);
-            }
-            sim.set_sleep(bed.spec.sleep)?;
-            let n_tri = mesh.len();
-            PassState {
-                case: case.clone(),
-                sim,
-                samples: Vec::new(),
-                cloud: vec![Vec3::zeros(); n_tri],
-                cloud_steps: 0,
-                wall_before_s: 0.0,
-            }
-        }
-    };
-    let wall_before = state.wall_before_s;
+        Some(Ok(s)) if s.case == case => return Ok(s),
+        Some(Err(e)) => warnings.push(format!("{e}; starting the pass again")),
+        _ => {}
+    }
+    let mut sim = bed.sim.clone();
+    // A prescribed tool can drive soil against soil harder than gravity ever does; the guard
+    // is there to catch blow-ups, not jams.
+    sim.set_max_overlap_fraction(TOOL_PASS_OVERLAP_LIMIT);
+    let mut tool = mesh.clone();
+    tool.translate(&k.start_shift);
+    let (lo, hi) = tool.bounding_box();
+    let tip = Vec3::new(hi.x, 0.0, lo.z);
+    sim.add_mesh(MovingMesh::new(
+        design_name,
+        tool,
+        bed.model.steel_index(),
+        Motion::ConstantVelocity(Vec3::new(k.speed, 0.0, 0.0)),
+        tip,
+    ));
+    if let Some(f) = bed.spec.pass_time_step_fraction {
+        // The bed's own step scaled: both are fractions of the same Rayleigh step.
+        let dt = bed.sim.config().time_step * f / bed.spec.preset.time_step_fraction;
+        sim.set_time_step(dt)?;
+    }
+    if let Some(m) = bed.spec.pass_rolling_model {
+        sim.set_rolling_model(m);
+    }
+    sim.set_sleep(bed.spec.sleep)?;
+    Ok(PassState {
+        case,
+        sim,
+        samples: Vec::new(),
+        cloud: vec![Vec3::zeros(); mesh.len()],
+        cloud_steps: 0,
+        wall_before_s: 0.0,
+    })
+}
+
+/// Records force samples until the travel limit, or (with the preset's `until_steady`) until
+/// a window ending at the tool passes the steady rule with a small enough standard error and
+/// the soil passed is long enough to measure disturbance on. Checkpoints every checkpoint
+/// interval (`stamp` sets the wall time into the state first). A resumed pass stops where
+/// an uninterrupted one would: the decision reads only the records.
+fn advance(
+    bed: &Bed,
+    k: &Kinematics,
+    parts: &[ToolPart],
+    state: &mut PassState,
+    resume: Option<&Path>,
+    stamp: &mut dyn FnMut(&mut PassState),
+    observer: &mut impl for<'s> Observer<PassEvent<'s>>,
+) -> Result<PassEnd> {
     let p = &bed.spec.preset;
     let dt = state.sim.config().time_step;
     let steps_per_sample = (p.save_interval_s / dt).round().max(1.0) as u64;
@@ -600,113 +735,191 @@ pub fn run_tool_pass(
         .round()
         .max(1.0)) as usize;
     let total_samples = (k.t_end / (steps_per_sample as f64 * dt)).ceil() as usize;
-    // Force cloud: the interval around the middle of the expected steady stretch.
-    let mid = 0.5 * (k.t_immersed + k.t_end);
     let tool_index = state.sim.meshes().len() - 1;
+    let rule = SteadyRule::default();
+    // The rule is tested whenever the tip crosses a node of its travel grid: a schedule read
+    // from the records alone, the same for a resumed pass.
+    let node = |s: &ForceSample| (k.travel(s) / rule.grid_m).floor();
     while state.samples.len() < total_samples {
-        let mut f = Vec3::zeros();
-        let mut tq = Vec3::zeros();
-        let mut awake = 0.0;
-        let mut part_f = [Vec3::zeros(); 3];
-        let t0 = state.sim.time();
-        let in_cloud = t0 <= mid && mid < t0 + steps_per_sample as f64 * dt;
-        if let Some(w) = &bed.spec.active_window {
-            // The window around the tool as it is now; it moves k.speed · save interval per
-            // record, far less than any useful margin ahead.
-            let front = state.sim.meshes()[tool_index].torque_reference.x;
-            let far = 1e3;
-            // Everything outside is frozen once, at the first record; afterwards the window
-            // only releases.
-            state.sim.set_active_region(
-                Some(ActiveRegion {
-                    lo: Vec3::new(-far, -far, -far),
-                    hi: Vec3::new(front + 1e-3 * w.ahead_mm, far, far),
-                }),
-                state.samples.is_empty(),
-            );
-        }
-        for _ in 0..steps_per_sample {
-            state.sim.step()?;
-            let m = &state.sim.meshes()[tool_index];
-            f += m.force;
-            tq += m.torque;
-            awake += 1.0 - state.sim.asleep_count() as f64 / state.sim.particles().len() as f64;
-            for (t, part) in m.triangle_force.iter().zip(parts) {
-                part_f[part.index()] += t;
-            }
-            if in_cloud {
-                for (c, t) in state.cloud.iter_mut().zip(&m.triangle_force) {
-                    *c += t;
-                }
-                state.cloud_steps += 1;
-            }
-        }
-        let n = steps_per_sample as f64;
-        let m = &state.sim.meshes()[tool_index];
-        let sample = ForceSample {
-            t_s: state.sim.time(),
-            force_n: (f / n).into(),
-            torque_nm: (tq / n).into(),
-            tool_x_m: m.torque_reference.x,
-            awake_fraction: awake / n,
-            part_force_n: (!parts.is_empty()).then(|| part_f.map(|p| (p / n).into())),
-        };
+        let sample = record(bed, k, parts, state, tool_index, steps_per_sample)?;
         state.samples.push(sample);
         observer.observe(PassEvent::Sample {
             sim: &state.sim,
             sample: &sample,
             t_end: k.t_end,
         });
+        let crossed = match state.samples.len() {
+            1 => true,
+            n => node(&state.samples[n - 1]) > node(&state.samples[n - 2]),
+        };
+        if let Some(u) = bed.spec.until_steady
+            && crossed
+            && steady_enough(k, &rule, u.se_fraction, &state.samples)?
+            && disturbance_range(bed, k, sample.tool_x_m).is_ok()
+        {
+            return Ok(PassEnd::Steady);
+        }
         if let Some(path) = resume
-            && state.samples.len() % steps_per_checkpoint == 0
+            && state.samples.len().is_multiple_of(steps_per_checkpoint)
             && state.samples.len() < total_samples
         {
-            state.wall_before_s = wall_before + started.elapsed().as_secs_f64();
-            checkpoint::save_state(&state, path)?;
+            stamp(state);
+            checkpoint::save_state(&*state, path)?;
         }
     }
-    let wall_s = wall_before + started.elapsed().as_secs_f64();
+    Ok(PassEnd::TravelLimit)
+}
 
-    // Steady window on the draft.
-    let times: Vec<f64> = state.samples.iter().map(|s| s.t_s).collect();
-    let draft: Vec<f64> = state.samples.iter().map(|s| -s.force_n[0]).collect();
-    let opts = SteadyWindowOptions {
-        immersed_time_s: Some(k.t_immersed),
-        far_wall_time_s: Some(k.t_end),
-        ..Default::default()
+/// Whether a window ending at the last record passes the steady rule with a standard error of
+/// at most `se_fraction` of its mean.
+fn steady_enough(
+    k: &Kinematics,
+    rule: &SteadyRule,
+    se_fraction: f64,
+    samples: &[ForceSample],
+) -> Result<bool> {
+    let (travel, draft) = kinematic_records(k, samples);
+    if travel.len() < 4 || travel[travel.len() - 1] - travel[0] < rule.min_span_m {
+        return Ok(false);
+    }
+    let s = rule.assess_ending_at_last(&travel, &draft)?;
+    Ok(s.steady && s.se_n <= se_fraction * s.mean_n.abs())
+}
+
+/// Travel (m) and draft (N) of the records inside the kinematic window (the tool immersed),
+/// and the index of the first of them.
+fn kinematic_records(k: &Kinematics, samples: &[ForceSample]) -> (Vec<f64>, Vec<f64>) {
+    samples
+        .iter()
+        .filter(|s| s.t_s >= k.t_immersed && s.t_s <= k.t_end + 1e-12)
+        .map(|s| (k.travel(s), -s.force_n[0]))
+        .unzip()
+}
+
+/// One force record: the mean over `steps` steps of the tool's force, torque and part forces.
+fn record(
+    bed: &Bed,
+    k: &Kinematics,
+    parts: &[ToolPart],
+    state: &mut PassState,
+    tool_index: usize,
+    steps: u64,
+) -> Result<ForceSample> {
+    let dt = state.sim.config().time_step;
+    let mut f = Vec3::zeros();
+    let mut tq = Vec3::zeros();
+    let mut awake = 0.0;
+    let mut part_f = [Vec3::zeros(); 3];
+    let t0 = state.sim.time();
+    let mid = k.cloud_time();
+    let in_cloud = t0 <= mid && mid < t0 + steps as f64 * dt;
+    if let Some(w) = &bed.spec.active_window {
+        // The window around the tool as it is now; it moves k.speed · save interval per
+        // record, far less than any useful margin ahead.
+        let front = state.sim.meshes()[tool_index].torque_reference.x;
+        let far = 1e3;
+        // Everything outside is frozen once, at the first record; afterwards the window only
+        // releases.
+        state.sim.set_active_region(
+            Some(ActiveRegion {
+                lo: Vec3::new(-far, -far, -far),
+                hi: Vec3::new(front + 1e-3 * w.ahead_mm, far, far),
+            }),
+            state.samples.is_empty(),
+        );
+    }
+    for _ in 0..steps {
+        state.sim.step()?;
+        let m = &state.sim.meshes()[tool_index];
+        f += m.force;
+        tq += m.torque;
+        awake += 1.0 - state.sim.asleep_count() as f64 / state.sim.particles().len() as f64;
+        for (t, part) in m.triangle_force.iter().zip(parts) {
+            part_f[part.index()] += t;
+        }
+        if in_cloud {
+            for (c, t) in state.cloud.iter_mut().zip(&m.triangle_force) {
+                *c += t;
+            }
+            state.cloud_steps += 1;
+        }
+    }
+    let n = steps as f64;
+    let m = &state.sim.meshes()[tool_index];
+    Ok(ForceSample {
+        t_s: state.sim.time(),
+        force_n: (f / n).into(),
+        torque_nm: (tq / n).into(),
+        tool_x_m: m.torque_reference.x,
+        awake_fraction: awake / n,
+        part_force_n: (!parts.is_empty()).then(|| part_f.map(|p| (p / n).into())),
+    })
+}
+
+/// The draft's window and the window means of the other forces.
+struct DraftStatistics {
+    window: SteadyWindow,
+    steadiness: Steadiness,
+    vertical_n: f64,
+    vertical_se_n: f64,
+    side_n: f64,
+    parts: Option<Vec<PartForce>>,
+}
+
+/// The steady rule on the records; the window is its steady window where the pass is steady,
+/// else the trimmed window of [`steady_window`] (a pass that is not steady still reports a
+/// draft, marked so by its `steadiness`).
+fn draft_statistics(k: &Kinematics, samples: &[ForceSample]) -> Result<DraftStatistics> {
+    let times: Vec<f64> = samples.iter().map(|s| s.t_s).collect();
+    let draft: Vec<f64> = samples.iter().map(|s| -s.force_n[0]).collect();
+    let steadiness = steadiness_of(k, samples)?;
+    let window = if steadiness.steady {
+        let first = samples.partition_point(|s| s.t_s < k.t_immersed);
+        window_over(
+            &times,
+            &draft,
+            first + steadiness.first_record,
+            first + steadiness.end_record,
+        )?
+    } else {
+        let opts = SteadyWindowOptions {
+            immersed_time_s: Some(k.t_immersed),
+            far_wall_time_s: Some(k.t_end),
+            ..Default::default()
+        };
+        steady_window(&times, &draft, &opts)?
     };
-    let window = steady_window(&times, &draft, &opts)?;
-    let in_window = |s: &&ForceSample| s.t_s >= window.t0_s && s.t_s <= window.t1_s;
-    let nw = state.samples.iter().filter(in_window).count().max(1) as f64;
-    let vertical = state
-        .samples
-        .iter()
-        .filter(in_window)
-        .map(|s| s.force_n[2])
-        .sum::<f64>()
-        / nw;
-    let side = state
-        .samples
-        .iter()
-        .filter(in_window)
-        .map(|s| s.force_n[1])
-        .sum::<f64>()
-        / nw;
-    let window_records = &state.samples[window.first_index..window.end_index];
-    let vertical_se = batch_means(
-        &window_records
-            .iter()
-            .map(|s| s.force_n[2])
-            .collect::<Vec<f64>>(),
-    )?;
-    let part_forces = PartForce::from_records(window_records)?;
+    let records = &samples[window.first_index..window.end_index];
+    let nw = records.len().max(1) as f64;
+    let vertical: Vec<f64> = records.iter().map(|s| s.force_n[2]).collect();
+    Ok(DraftStatistics {
+        window,
+        steadiness,
+        vertical_n: vertical.iter().sum::<f64>() / nw,
+        vertical_se_n: batch_means(&vertical)?.se,
+        side_n: records.iter().map(|s| s.force_n[1]).sum::<f64>() / nw,
+        parts: PartForce::from_records(records)?,
+    })
+}
 
-    // Disturbance on slabs the tool has fully passed, clear of the entry.
-    let sim = state.sim;
-    let before: Vec<Vec3> = bed.sim.particles().position.clone();
+/// The steady rule on a pass's records (`docs/convergence.md`).
+fn steadiness_of(k: &Kinematics, samples: &[ForceSample]) -> Result<Steadiness> {
+    let (travel, draft) = kinematic_records(k, samples);
+    SteadyRule::default().assess(&travel, &draft)
+}
+
+/// Disturbance on slabs the tool has fully passed, clear of the entry.
+fn measure_disturbance(
+    bed: &Bed,
+    k: &Kinematics,
+    sim: &Simulation,
+    before: &[Vec3],
+    working_depth_m: f64,
+) -> Result<(DisturbanceReport, DisturbanceConfig)> {
+    let tool_index = sim.meshes().len() - 1;
     let tip_x = sim.meshes()[tool_index].torque_reference.x;
     let d = 2.0 * bed.spec.radius();
-    let (x_a, x_b) = disturbance_range(bed, &k, tip_x)?;
+    let (x_a, x_b) = disturbance_range(bed, k, tip_x)?;
     let n_slabs = (((x_b - x_a) / (2.0 * d)).floor() as usize).clamp(1, 5);
     let step = (x_b - x_a) / n_slabs as f64;
     let slabs: Vec<(f64, f64)> = (0..n_slabs)
@@ -731,62 +944,14 @@ pub fn run_tool_pass(
         .iter()
         .map(|&t| layer_of(t).min(2))
         .collect();
-    let disturbance = disturbance_metrics(
-        &before,
+    let report = disturbance_metrics(
+        before,
         &sim.particles().position,
         &sim.particles().radius,
         &layers,
         &dcfg,
     )?;
-    let m = &disturbance.mean;
-    let cloud_steps = state.cloud_steps.max(1) as f64;
-    let force_cloud: Vec<Vec3> = state.cloud.iter().map(|f| f / cloud_steps).collect();
-    let mut cloud_mesh = mesh.clone();
-    cloud_mesh.translate(&(k.start_shift + Vec3::new(k.speed * mid, 0.0, 0.0)));
-    if let Some(path) = resume {
-        std::fs::remove_file(path).ok();
-    }
-    let result = TillResult {
-        design: design_name.into(),
-        speed_kmh,
-        draft_n: window.mean_n,
-        draft_sd_n: window.sd_n,
-        draft_se_n: Some(window.se_n),
-        draft_se_df: Some(window.se_df),
-        draft_se_conservative: Some(window.se_conservative),
-        vertical_n: vertical,
-        vertical_se_n: Some(vertical_se.se),
-        side_n: side,
-        window_s: [window.t0_s, window.t1_s],
-        d: m.d,
-        q: m.q,
-        w: m.w,
-        at_mm2: m.at_m2 * 1e6,
-        ad_mm2: m.ad_m2 * 1e6,
-        ae_mm2: m.ae_m2 * 1e6,
-        ap_mm2: m.ap_m2 * 1e6,
-        apd_mm2: m.apd_m2 * 1e6,
-        preset: bed.spec.name.clone(),
-        seed: bed.seed,
-        particles: sim.particles().len(),
-        steps: sim.step_count(),
-        sim_time_s: sim.time(),
-        wall_s,
-        inputs,
-        parts: part_forces,
-    };
-    Ok(TillOutcome {
-        result,
-        samples: state.samples,
-        window,
-        disturbance,
-        sim,
-        before,
-        force_cloud,
-        cloud_mesh,
-        disturbance_config: dcfg,
-        warnings,
-    })
+    Ok((report, dcfg))
 }
 
 /// Marker flags of the particles (plough-layer marker columns).
@@ -833,6 +998,8 @@ pub(crate) mod tests {
             wall_s: 30.0,
             inputs: PassKey("0123456789abcdef".into()),
             parts: None,
+            steadiness: None,
+            ended_by: None,
         }
     }
 
