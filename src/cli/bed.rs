@@ -41,8 +41,8 @@ pub fn bed_for(a: &BedArgs) -> anyhow::Result<Bed> {
     bed_for_seed(a, a.seed())
 }
 
-/// [`bed_for`] with the bed of `seed`.
-pub fn bed_for_seed(a: &BedArgs, seed: u64) -> anyhow::Result<Bed> {
+/// The preset the arguments name, with `--soil`'s model where given.
+pub fn spec_for(a: &BedArgs) -> anyhow::Result<BinSpec> {
     super::note_source(&a.bin);
     let mut spec = BinSpec::load(&a.bin, &a.preset)?;
     super::note_source(&spec.soil_model_path);
@@ -50,6 +50,12 @@ pub fn bed_for_seed(a: &BedArgs, seed: u64) -> anyhow::Result<Bed> {
         spec = spec.with_soil_model(soil)?;
         eprintln!("soil model {} (preset {})", soil.display(), spec.name);
     }
+    Ok(spec)
+}
+
+/// [`bed_for`] with the bed of `seed`.
+pub fn bed_for_seed(a: &BedArgs, seed: u64) -> anyhow::Result<Bed> {
+    let spec = spec_for(a)?;
     let pb = super::progress_bar(1000, "‰ of the stage");
     pb.set_message(format!("preparing the {} bed (seed {seed})", a.preset));
     let bed = prepared_bed(&spec, seed, &a.beds, |e: Event| super::log_event(&pb, &e))

@@ -17,7 +17,8 @@ use subsoil::scenario::soil_bin::outputs::{
 };
 use subsoil::scenario::soil_bin::pass_case::{PassRun, StoredPass};
 use subsoil::scenario::soil_bin::tool_pass::{
-    AWAKE_BAND_EDGES_M, PassEvent, TillResult, awake_by_distance, pass_identity, run_tool_pass,
+    AWAKE_BAND_EDGES_M, ForceSample, PassEnd, PassEvent, TillResult, awake_by_distance,
+    pass_identity, run_tool_pass,
 };
 
 #[derive(clap::Args, Debug)]
@@ -274,6 +275,23 @@ fn print_result(r: &TillResult) {
         r.window_s[0],
         r.window_s[1]
     );
+    let ended = match r.ended_by {
+        Some(PassEnd::Steady) => ", ended steady",
+        Some(PassEnd::TravelLimit) => ", ran to the travel limit",
+        None => "",
+    };
+    match &r.steadiness {
+        Some(s) => println!(
+            "  {} (docs/convergence.md): trend {:+.0} ± {:.0} N per 100 mm over {:.0}–{:.0} mm against a limit of {:.0}{ended}",
+            r.steadiness_label(),
+            s.slope_n_per_100mm,
+            s.slope_half_width_n_per_100mm,
+            s.from_travel_mm,
+            s.to_travel_mm,
+            s.limit_n_per_100mm
+        ),
+        None => println!("  {}{ended}", r.steadiness_label()),
+    }
     println!(
         "  d = {:.3}, q = {:.3}, w = {:.3}; At {:.0}, Ad {:.0}, Ae {:.0}, Ap {:.0}, Apd {:.0} mm²; {} particles, {:.1} s wall",
         r.d, r.q, r.w, r.at_mm2, r.ad_mm2, r.ae_mm2, r.ap_mm2, r.apd_mm2, r.particles, r.wall_s
@@ -322,6 +340,10 @@ pub struct CompareArgs {
     /// Recompute finished cases.
     #[arg(long)]
     force: bool,
+    /// Only redraw the comparison (tables, plots) from the case folders already in the output
+    /// folder: no bed is prepared and no pass run; a missing case is an error.
+    #[arg(long, conflicts_with_all = ["force", "vtk"])]
+    report_only: bool,
     #[command(flatten)]
     cache: PassCacheArgs,
     #[command(flatten)]
@@ -350,6 +372,32 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         );
     }
     let seeds = compare_seeds(&a)?;
+    if a.report_only {
+        let spec = super::bed::spec_for(&a.bed)?;
+        let root = a
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("results/compare").join(&spec.name));
+        let mut cases = Vec::new();
+        let mut series = Vec::new();
+        for &seed in &seeds {
+            for (_, d) in &designs {
+                for &speed in &a.speeds_kmh {
+                    let dir = compare_case_dir(&root, d.name(), speed, seed);
+                    let (r, s) = read_case(&dir).with_context(|| {
+                        format!(
+                            "--report-only: {} at {speed} km/h on bed {seed} is not finished in {}; run compare without --report-only",
+                            d.name(),
+                            dir.display()
+                        )
+                    })?;
+                    cases.push(r);
+                    series.push(s);
+                }
+            }
+        }
+        return report_comparison(&a, &root, &spec.name, &cases, &series, started);
+    }
     let passes = a.cache.cache();
     let beds = seeds
         .iter()
@@ -384,15 +432,34 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
             }
         }
     }
+    report_comparison(&a, &root, &bed.spec.name, &cases, &series, started)
+}
+
+/// A finished case folder's summary and force records.
+fn read_case(dir: &Path) -> anyhow::Result<(TillResult, Vec<ForceSample>)> {
+    let summary = dir.join("summary.json");
+    let text = std::fs::read_to_string(&summary)
+        .with_context(|| format!("reading {}", summary.display()))?;
+    let r: TillResult =
+        serde_json::from_str(&text).with_context(|| format!("reading {}", summary.display()))?;
+    let forces = dir.join("forces.csv");
+    let s = read_forces_csv(&forces).with_context(|| format!("reading {}", forces.display()))?;
+    Ok((r, s))
+}
+
+/// Writes the comparison of `cases` into `root` and prints it (or, with `--json`, the cases).
+fn report_comparison(
+    a: &CompareArgs,
+    root: &Path,
+    preset: &str,
+    cases: &[TillResult],
+    series: &[Vec<ForceSample>],
+    started: std::time::Instant,
+) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
-    subsoil::scenario::soil_bin::comparison::write_comparison(
-        &root,
-        &bed.spec.name,
-        &cases,
-        &series,
-    )?;
+    subsoil::scenario::soil_bin::comparison::write_comparison(root, preset, cases, series)?;
     if a.bed.json {
-        let doc = serde_json::json!({ "preset": bed.spec.name, "cases": cases, "wall_s": wall_s });
+        let doc = serde_json::json!({ "preset": preset, "cases": cases, "wall_s": wall_s });
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!(

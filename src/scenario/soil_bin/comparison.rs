@@ -91,6 +91,21 @@ impl Cell<'_> {
         Some(((ss / df / self.r() as f64).sqrt(), df))
     }
 
+    /// Passes the steady rule judged steady (`docs/convergence.md`).
+    fn steady_passes(&self) -> usize {
+        self.passes.iter().filter(|c| c.is_steady()).count()
+    }
+
+    /// Where the last of the cell's passes became steady, mm of travel; none unless all are.
+    fn steady_from_mm(&self) -> Option<f64> {
+        (self.steady_passes() == self.r()).then(|| {
+            self.passes
+                .iter()
+                .filter_map(|c| c.steadiness.map(|s| s.from_travel_mm))
+                .fold(0.0, f64::max)
+        })
+    }
+
     fn conservative(&self) -> bool {
         self.r() == 1 && self.passes[0].draft_se_conservative == Some(true)
     }
@@ -292,6 +307,7 @@ pub fn write_comparison(
     .map(String::from)
     .to_vec();
     header.extend(METRICS.iter().map(|(_, col, _)| format!("{col}_letters")));
+    header.extend(["steady_passes".to_string(), "steady_from_mm".to_string()]);
     w.write_record(&header).map_err(err)?;
 
     let mut table = String::new();
@@ -361,16 +377,23 @@ pub fn write_comparison(
                 }
             }));
             row.extend(metric_letters.iter().cloned());
+            row.push(cell.steady_passes().to_string());
+            row.push(csv_number(cell.steady_from_mm(), 0));
             w.write_record(&row).map_err(err)?;
 
             let conservative = cell.conservative();
             any_conservative |= conservative;
+            let unsteady = if cell.steady_passes() < cell.r() {
+                " ‡"
+            } else {
+                ""
+            };
             let draft_md = match se {
                 Some((se, _)) => format!(
-                    "{draft:.1} ± {se:.1}{}",
+                    "{draft:.1} ± {se:.1}{}{unsteady}",
                     if conservative { " †" } else { "" }
                 ),
-                None => format!("{draft:.1} ± —"),
+                None => format!("{draft:.1} ± —{unsteady}"),
             };
             let change_md = match &ch {
                 None => "—".to_string(),
@@ -424,6 +447,19 @@ pub fn write_comparison(
     w.flush().map_err(|e| Error::io(&path, e))?;
 
     let mut md = format!("# Soil-bin comparison ({preset} preset)\n\n");
+    let steady = cases.iter().filter(|c| c.is_steady()).count();
+    let _ = writeln!(
+        md,
+        "**Steady passes (docs/convergence.md): {steady} of {}.**{}\n",
+        cases.len(),
+        if steady < cases.len() {
+            " ‡ marks a draft with a pass that is not steady: the mean of a trimmed window of a \
+             force still changing along travel, which depends on where the window lies — not a \
+             steady draft, and not a result to compare with the study's."
+        } else {
+            ""
+        }
+    );
     if replicated {
         md.push_str(
             "Draft: mean of the passes ± its standard error between passes (replicate beds), \
@@ -433,7 +469,8 @@ pub fn write_comparison(
         );
     } else {
         md.push_str(
-            "Draft: steady-window mean ± batch-means SE — the standard error of the window mean, \
+            "Draft: window mean ± batch-means SE (the window: the steady rule's where the pass is \
+             steady, else the trimmed window of docs/statistics.md) — the standard error of the window mean, \
              allowing for the correlation between successive force records (docs/statistics.md). \
              One pass per design and speed: the SE measures the noise within a pass, not the \
              scatter from one bed to another, which can be larger.\n",
@@ -484,6 +521,7 @@ pub fn write_comparison(
     md.push_str(&anova_section(&designs, &cells));
     let paired = paired_differences(cases, series, REFERENCE_DESIGN, CONFIDENCE);
     write_paired_csv(&dir.join("paired.csv"), &paired)?;
+    md.push_str(&steadiness_section(cases));
     md.push_str(&trend_section(cases, series));
     md.push_str(&paired_section(&paired));
     let pooled = pooled_over_beds(&paired, CONFIDENCE);
@@ -518,7 +556,16 @@ pub fn write_comparison(
     grouped_bars_with_errors(
         &dir.join("draft.png"),
         &format!(
-            "Steady draft ({preset} preset), error bars ±1.96 SE ({})",
+            "{} ({preset} preset), error bars ±1.96 SE ({})",
+            if steady == cases.len() {
+                "Steady draft".to_string()
+            } else {
+                format!(
+                    "Draft, {} of {} passes NOT steady",
+                    cases.len() - steady,
+                    cases.len()
+                )
+            },
             if replicated {
                 "between passes, pooled per speed"
             } else {
@@ -676,6 +723,45 @@ fn parts_section(cases: &[TillResult]) -> String {
     )
 }
 
+/// The steady rule's verdict on every pass: its steady window, or the candidate closest to
+/// passing for a pass that is not steady.
+fn steadiness_section(cases: &[TillResult]) -> String {
+    let mut rows = String::new();
+    for c in cases {
+        let Some(s) = &c.steadiness else {
+            let _ = writeln!(
+                rows,
+                "| {} | {} | {} | not judged | | | | |",
+                c.design, c.speed_kmh, c.seed
+            );
+            continue;
+        };
+        let _ = writeln!(
+            rows,
+            "| {} | {} | {} | {} | {:.0}–{:.0} | {} ± {:.0} | {:.0} | {:.2} |",
+            c.design,
+            c.speed_kmh,
+            c.seed,
+            if s.steady { "steady" } else { "not steady" },
+            s.from_travel_mm,
+            s.to_travel_mm,
+            signed(s.slope_n_per_100mm, 0),
+            s.slope_half_width_n_per_100mm,
+            s.limit_n_per_100mm,
+            s.ratio(),
+        );
+    }
+    format!(
+        "\n## Steadiness\n\nThe steady rule (`docs/convergence.md`): a window of at least 300 mm of \
+         travel is steady when the draft's trend along it, with its 95 % interval, stays inside \
+         ±2 % of the window's mean per 100 mm. Shown: the steady window, or for a pass that is \
+         not steady the window closest to passing; ratio = (|slope| + half width) / limit, \
+         steady at ≤ 1.\n\n\
+         | design | speed (km/h) | bed (seed) | verdict | travel (mm) | slope ± 95 % (N per 100 mm) | \
+         limit (N per 100 mm) | ratio |\n|---|---|---|---|---|---|---|---|\n{rows}"
+    )
+}
+
 /// Whether each pass's draft is still rising through its steady window: the least-squares
 /// slope against the tool's travel ([`crate::stats::trend`]).
 fn trend_section(cases: &[TillResult], series: &[Vec<ForceSample>]) -> String {
@@ -709,8 +795,8 @@ fn trend_section(cases: &[TillResult], series: &[Vec<ForceSample>]) -> String {
         return rows;
     }
     format!(
-        "\n## Draft along the steady window\n\nLeast-squares slope of the draft against the \
-         tool's travel over each pass's steady window (its SE allows for correlated residuals, \
+        "\n## Draft along the reported window\n\nLeast-squares slope of the draft against the \
+         tool's travel over each pass's reported window (its SE allows for correlated residuals, \
          `docs/statistics.md#trend`). A slope well away from zero says the draft was still \
          changing: the window mean then depends on where the window lies.\n\n\
          | design | speed (km/h) | bed (seed) | records | travel (mm) | slope (N per 100 mm) | p | \
@@ -1001,6 +1087,37 @@ mod tests {
     }
 
     #[test]
+    fn passes_that_are_not_steady_are_marked_in_every_table() {
+        let dir = temp_dir("steadiness");
+        let mut cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
+        let rule = crate::scenario::soil_bin::steady_rule::SteadyRule::default();
+        let x: Vec<f64> = (0..=80).map(|i| i as f64 * 0.005).collect();
+        let flat = rule.assess(&x, &vec![1700.0; x.len()]).unwrap();
+        let rising: Vec<f64> = x.iter().map(|v| 1700.0 + 2000.0 * v).collect();
+        let not = rule.assess(&x, &rising).unwrap();
+        assert!(flat.steady && !not.steady);
+        for c in cases.iter_mut() {
+            c.steadiness = Some(if c.design == "CBSA" { not } else { flat });
+        }
+        // One of CSS's passes never judged: not counted steady.
+        cases[0].steadiness = None;
+        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+        assert!(md.contains("Steady passes (docs/convergence.md): 5 of 9."), "{md}");
+        assert!(md_row(&md, "CSS", "3").contains(" ‡ |"));
+        assert!(!md_row(&md, "CSS", "5").contains('‡'));
+        assert!(md_row(&md, "CBSA", "7").contains(" ‡ |"));
+        assert!(line(&md, "| CSS | 3 | 1 | not judged").contains("not judged"));
+        assert!(md.contains("| CBSA | 5 | 1 | not steady |"));
+        let rows = csv_rows(&dir);
+        let css5 = rows.iter().find(|r| &r[0] == "CSS" && &r[1] == "5").unwrap();
+        let cbsa5 = rows.iter().find(|r| &r[0] == "CBSA" && &r[1] == "5").unwrap();
+        let n = css5.len();
+        assert_eq!((&css5[n - 2], &css5[n - 1]), ("1", "0"));
+        assert_eq!((&cbsa5[n - 2], &cbsa5[n - 1]), ("0", ""));
+    }
+
+    #[test]
     fn replication_is_planned_from_the_measured_noise() {
         let dir = temp_dir("replication");
         let cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
@@ -1014,7 +1131,7 @@ mod tests {
             "{row}"
         );
         assert!(!md.contains("Paired on the shared bed") && !dir.join("paired.csv").exists());
-        assert!(!md.contains("Draft along the steady window"));
+        assert!(!md.contains("Draft along the reported window"));
         // With the records: CBSH 30 N below CSS on the same bed, CBSA level with it.
         use crate::scenario::soil_bin::paired::tests::shifted;
         use crate::scenario::soil_bin::tool_pass::tests::records;

@@ -4,6 +4,7 @@
 
 use super::bed::{Bed, MARKER_BIT, layer_of};
 use super::disturbance::{DisturbanceConfig, DisturbanceReport, disturbance_metrics};
+use super::spec::BinPreset;
 use super::steady_rule::{Steadiness, SteadyRule};
 use super::steady_window::{SteadyWindow, SteadyWindowOptions, steady_window, window_over};
 use crate::dem::ActiveRegion;
@@ -175,6 +176,20 @@ pub enum PassEnd {
 }
 
 impl TillResult {
+    /// True only for a pass the steady rule judged steady (a pass never judged is not).
+    pub fn is_steady(&self) -> bool {
+        self.steadiness.is_some_and(|s| s.steady)
+    }
+
+    /// "steady from 250 mm of travel", "not steady" or "not judged", for reports.
+    pub fn steadiness_label(&self) -> String {
+        match &self.steadiness {
+            Some(s) if s.steady => format!("steady from {:.0} mm of travel", s.from_travel_mm),
+            Some(_) => "not steady".into(),
+            None => "not judged".into(),
+        }
+    }
+
     /// Sets the standard errors of the draft and vertical force from the pass's force
     /// `samples` (all of them; the window is `window_s`), for a summary written before they
     /// existed. Refuses samples whose window mean is not `draft_n` (other records than this
@@ -471,9 +486,11 @@ fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<K
     // Tool frame: soil surface z = 0, mid-plane y = 0 (the bin's too); front just outside
     // the entry wall.
     let start_shift = Vec3::new(-(hi.x + p.tool_start_clearance_mm * 1e-3), 0.0, 0.0);
-    let travel = bed.spec.length() - p.far_wall_margin_mm * 1e-3 + p.tool_start_clearance_mm * 1e-3;
-    let t_end = (travel / speed).min(p.max_duration_s);
-    let t_immersed = (p.tool_start_clearance_mm * 1e-3 + length_x) / speed;
+    let PassTimes {
+        immersed_s: t_immersed,
+        end_s: t_end,
+        ..
+    } = PassTimes::of(p, length_x, speed_kmh);
     if t_immersed >= 0.8 * t_end {
         return Err(Error::Input {
             file: "soil bin".into(),
@@ -591,7 +608,7 @@ pub fn run_tool_pass(
         &mut observer,
     )?;
     let wall_s = wall_before + started.elapsed().as_secs_f64();
-    let draft = draft_statistics(&k, &state.samples)?;
+    let draft = draft_statistics(&k.times(), &state.samples)?;
     let sim = state.sim;
     let before: Vec<Vec3> = bed.sim.particles().position.clone();
     let (disturbance, dcfg) = measure_disturbance(bed, &k, &sim, &before, working_depth_m)?;
@@ -778,7 +795,7 @@ fn steady_enough(
     se_fraction: f64,
     samples: &[ForceSample],
 ) -> Result<bool> {
-    let (travel, draft) = kinematic_records(k, samples);
+    let (travel, draft) = kinematic_records(&k.times(), samples);
     if travel.len() < 4 || travel[travel.len() - 1] - travel[0] < rule.min_span_m {
         return Ok(false);
     }
@@ -788,11 +805,11 @@ fn steady_enough(
 
 /// Travel (m) and draft (N) of the records inside the kinematic window (the tool immersed),
 /// and the index of the first of them.
-fn kinematic_records(k: &Kinematics, samples: &[ForceSample]) -> (Vec<f64>, Vec<f64>) {
+fn kinematic_records(times: &PassTimes, samples: &[ForceSample]) -> (Vec<f64>, Vec<f64>) {
     samples
         .iter()
-        .filter(|s| s.t_s >= k.t_immersed && s.t_s <= k.t_end + 1e-12)
-        .map(|s| (k.travel(s), -s.force_n[0]))
+        .filter(|s| s.t_s >= times.immersed_s && s.t_s <= times.end_s + 1e-12)
+        .map(|s| (s.tool_x_m - times.start_tip_x_m, -s.force_n[0]))
         .unzip()
 }
 
@@ -856,38 +873,81 @@ fn record(
     })
 }
 
-/// The draft's window and the window means of the other forces.
-struct DraftStatistics {
-    window: SteadyWindow,
-    steadiness: Steadiness,
-    vertical_n: f64,
-    vertical_se_n: f64,
-    side_n: f64,
-    parts: Option<Vec<PartForce>>,
+/// When a pass's tool is wholly in the soil and when it stops, and where its tip started:
+/// what the steady rule and the draft's window read from a pass's records.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PassTimes {
+    /// The tool is wholly inside the bin from this time, s.
+    pub immersed_s: f64,
+    /// The pass's planned end, s.
+    pub end_s: f64,
+    /// The tip's x at the start, m (travel = tip x − this).
+    pub start_tip_x_m: f64,
 }
 
-/// The steady rule on the records; the window is its steady window where the pass is steady,
-/// else the trimmed window of [`steady_window`] (a pass that is not steady still reports a
-/// draft, marked so by its `steadiness`).
-fn draft_statistics(k: &Kinematics, samples: &[ForceSample]) -> Result<DraftStatistics> {
-    let times: Vec<f64> = samples.iter().map(|s| s.t_s).collect();
+impl PassTimes {
+    /// The times of a pass of a tool `length_x_m` long at `speed_kmh` in a bin of `preset`.
+    pub fn of(preset: &BinPreset, length_x_m: f64, speed_kmh: f64) -> Self {
+        let speed = speed_kmh / 3.6;
+        let clearance = preset.tool_start_clearance_mm * 1e-3;
+        let travel = preset.length_mm * 1e-3 - preset.far_wall_margin_mm * 1e-3 + clearance;
+        Self {
+            immersed_s: (clearance + length_x_m) / speed,
+            end_s: (travel / speed).min(preset.max_duration_s),
+            start_tip_x_m: -clearance,
+        }
+    }
+}
+
+impl Kinematics {
+    fn times(&self) -> PassTimes {
+        PassTimes {
+            immersed_s: self.t_immersed,
+            end_s: self.t_end,
+            start_tip_x_m: self.start_tip_x,
+        }
+    }
+}
+
+/// The draft's window and the window means of the other forces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DraftStatistics {
+    /// The draft's window and its statistics.
+    pub window: SteadyWindow,
+    /// What the steady rule says of the pass.
+    pub steadiness: Steadiness,
+    /// Mean vertical force over the window, N.
+    pub vertical_n: f64,
+    /// Its batch-means SE, N.
+    pub vertical_se_n: f64,
+    /// Mean side force over the window, N.
+    pub side_n: f64,
+    /// Each part's window-mean force, where the records carry them.
+    pub parts: Option<Vec<PartForce>>,
+}
+
+/// The steady rule on a pass's records; the window is its steady window where the pass is
+/// steady, else the trimmed window of [`steady_window`] (a pass that is not steady still
+/// reports a draft, marked so by its `steadiness`).
+pub fn draft_statistics(times: &PassTimes, samples: &[ForceSample]) -> Result<DraftStatistics> {
+    let t: Vec<f64> = samples.iter().map(|s| s.t_s).collect();
     let draft: Vec<f64> = samples.iter().map(|s| -s.force_n[0]).collect();
-    let steadiness = steadiness_of(k, samples)?;
+    let steadiness = steadiness_of(times, samples)?;
     let window = if steadiness.steady {
-        let first = samples.partition_point(|s| s.t_s < k.t_immersed);
+        let first = samples.partition_point(|s| s.t_s < times.immersed_s);
         window_over(
-            &times,
+            &t,
             &draft,
             first + steadiness.first_record,
             first + steadiness.end_record,
         )?
     } else {
         let opts = SteadyWindowOptions {
-            immersed_time_s: Some(k.t_immersed),
-            far_wall_time_s: Some(k.t_end),
+            immersed_time_s: Some(times.immersed_s),
+            far_wall_time_s: Some(times.end_s),
             ..Default::default()
         };
-        steady_window(&times, &draft, &opts)?
+        steady_window(&t, &draft, &opts)?
     };
     let records = &samples[window.first_index..window.end_index];
     let nw = records.len().max(1) as f64;
@@ -903,8 +963,8 @@ fn draft_statistics(k: &Kinematics, samples: &[ForceSample]) -> Result<DraftStat
 }
 
 /// The steady rule on a pass's records (`docs/convergence.md`).
-fn steadiness_of(k: &Kinematics, samples: &[ForceSample]) -> Result<Steadiness> {
-    let (travel, draft) = kinematic_records(k, samples);
+fn steadiness_of(times: &PassTimes, samples: &[ForceSample]) -> Result<Steadiness> {
+    let (travel, draft) = kinematic_records(times, samples);
     SteadyRule::default().assess(&travel, &draft)
 }
 
@@ -998,8 +1058,21 @@ pub(crate) mod tests {
             wall_s: 30.0,
             inputs: PassKey("0123456789abcdef".into()),
             parts: None,
-            steadiness: None,
-            ended_by: None,
+            // Steady over 600 mm of the window (reports mark only the passes that are not).
+            steadiness: Some(Steadiness {
+                steady: true,
+                from_travel_mm: 200.0,
+                to_travel_mm: 800.0,
+                mean_n: draft_n,
+                se_n,
+                slope_n_per_100mm: 0.0,
+                slope_half_width_n_per_100mm: 0.01 * draft_n,
+                limit_n_per_100mm: 0.02 * draft_n,
+                records: 60,
+                first_record: 0,
+                end_record: 60,
+            }),
+            ended_by: Some(PassEnd::TravelLimit),
         }
     }
 
