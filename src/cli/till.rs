@@ -16,6 +16,7 @@ use subsoil::scenario::soil_bin::outputs::{
     write_awake_by_distance, write_particles, write_stored_pass, write_till_outputs,
 };
 use subsoil::scenario::soil_bin::pass_case::{PassRun, StoredPass};
+use subsoil::scenario::soil_bin::spec::UntilSteady;
 use subsoil::scenario::soil_bin::tool_pass::{
     AWAKE_BAND_EDGES_M, ForceSample, PassEnd, PassEvent, TillResult, awake_by_distance,
     pass_identity, run_tool_pass,
@@ -40,6 +41,11 @@ pub struct TillArgs {
     /// Recompute even if the folder holds a finished result.
     #[arg(long)]
     force: bool,
+    /// End the pass once it is steady (docs/convergence.md) and the draft's standard error is
+    /// at most this fraction of its mean (default 0.02), or at the travel limit; overrides the
+    /// preset's `until_steady`.
+    #[arg(long, value_name = "SE_FRACTION", num_args = 0..=1, default_missing_value = "0.02")]
+    until_steady: Option<f64>,
     #[command(flatten)]
     cache: PassCacheArgs,
 }
@@ -237,7 +243,12 @@ pub fn run(a: TillArgs) -> anyhow::Result<()> {
     }
     super::note_source(&a.design);
     let design = load_design(&a.design)?;
-    let bed = bed_for(&a.bed)?;
+    let mut bed = bed_for(&a.bed)?;
+    if let Some(se_fraction) = a.until_steady {
+        let u = UntilSteady { se_fraction };
+        u.validate("--until-steady")?;
+        bed.spec.until_steady = Some(u);
+    }
     let out = a
         .out
         .clone()

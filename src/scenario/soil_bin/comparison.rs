@@ -1103,15 +1103,24 @@ mod tests {
         cases[0].steadiness = None;
         write_comparison(&dir, "quick", &cases, &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
-        assert!(md.contains("Steady passes (docs/convergence.md): 5 of 9."), "{md}");
+        assert!(
+            md.contains("Steady passes (docs/convergence.md): 5 of 9."),
+            "{md}"
+        );
         assert!(md_row(&md, "CSS", "3").contains(" ‡ |"));
         assert!(!md_row(&md, "CSS", "5").contains('‡'));
         assert!(md_row(&md, "CBSA", "7").contains(" ‡ |"));
         assert!(line(&md, "| CSS | 3 | 1 | not judged").contains("not judged"));
         assert!(md.contains("| CBSA | 5 | 1 | not steady |"));
         let rows = csv_rows(&dir);
-        let css5 = rows.iter().find(|r| &r[0] == "CSS" && &r[1] == "5").unwrap();
-        let cbsa5 = rows.iter().find(|r| &r[0] == "CBSA" && &r[1] == "5").unwrap();
+        let css5 = rows
+            .iter()
+            .find(|r| &r[0] == "CSS" && &r[1] == "5")
+            .unwrap();
+        let cbsa5 = rows
+            .iter()
+            .find(|r| &r[0] == "CBSA" && &r[1] == "5")
+            .unwrap();
         let n = css5.len();
         assert_eq!((&css5[n - 2], &css5[n - 1]), ("1", "0"));
         assert_eq!((&cbsa5[n - 2], &cbsa5[n - 1]), ("0", ""));

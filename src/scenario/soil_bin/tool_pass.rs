@@ -1098,6 +1098,53 @@ pub(crate) mod tests {
             .collect()
     }
 
+    /// A pass at 1 m/s immersed from 0.1 s to 0.9 s: draft records every 10 mm of travel.
+    fn pass_records(draft: impl Fn(f64) -> f64) -> (Kinematics, Vec<ForceSample>) {
+        let k = Kinematics {
+            speed: 1.0,
+            start_shift: Vec3::zeros(),
+            length_x: 0.05,
+            half_width: 0.05,
+            t_end: 0.9,
+            t_immersed: 0.1,
+            start_tip_x: -0.05,
+        };
+        let samples = records(9)
+            .into_iter()
+            .take(90)
+            .map(|mut r| {
+                let travel = r.tool_x_m - k.start_tip_x;
+                r.force_n[0] = -(draft(travel) + 0.1 * (r.force_n[0] + 1000.0));
+                r
+            })
+            .collect();
+        (k, samples)
+    }
+
+    #[test]
+    fn a_pass_run_until_steady_stops_only_when_steady_with_a_small_enough_error() {
+        let rule = SteadyRule::default();
+        let (k, flat) = pass_records(|_| 2000.0);
+        // Flat at 2000 N with noise of a few newtons: steady, its SE well under 2 %.
+        assert!(steady_enough(&k, &rule, 0.02, &flat).unwrap());
+        // The same records asked for an SE of 0.001 % of the mean: go on.
+        assert!(!steady_enough(&k, &rule, 1e-5, &flat).unwrap());
+        // Under 300 mm of immersed travel: never steady yet.
+        assert!(!steady_enough(&k, &rule, 0.02, &flat[..30]).unwrap());
+        // Rising 5 % per 100 mm: go on.
+        let (k, rising) = pass_records(|x| 2000.0 + 1000.0 * x);
+        assert!(!steady_enough(&k, &rule, 0.02, &rising).unwrap());
+        // The draft's window of a steady pass is the rule's steady window.
+        let stats = draft_statistics(&k.times(), &flat).unwrap();
+        assert!(stats.steadiness.steady);
+        let first = flat.partition_point(|s| s.t_s < k.t_immersed);
+        assert_eq!(
+            stats.window.first_index,
+            first + stats.steadiness.first_record
+        );
+        assert!((stats.window.mean_n - stats.steadiness.mean_n).abs() < 1e-9);
+    }
+
     #[test]
     fn a_summary_without_standard_errors_still_loads_and_gets_them_from_its_records() {
         let samples = records(4);
