@@ -117,3 +117,32 @@ pub fn load_state<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let _reading = Reading::new(version);
     postcard::from_bytes(&body).map_err(|e| corrupt(&format!("unreadable state ({e})")))
 }
+
+/// Decodes only the leading fields of a checkpoint: `T` is a struct of the saved value's first
+/// fields, in order (postcard reads a prefix and ignores the rest). Reads at most `max_bytes`
+/// of the body, so that a large state need not be read to learn what it is.
+pub fn load_head<T: serde::de::DeserializeOwned>(path: &Path, max_bytes: usize) -> Result<T> {
+    let corrupt = |m: &str| Error::Corrupt {
+        file: path.display().to_string(),
+        message: m.to_string(),
+    };
+    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut head = [0u8; 20];
+    f.read_exact(&mut head)
+        .map_err(|_| corrupt("not a subsoil checkpoint (too short)"))?;
+    if &head[..8] != MAGIC {
+        return Err(corrupt("not a subsoil checkpoint (bad magic)"));
+    }
+    let version = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
+    if !(OLDEST_READABLE..=VERSION).contains(&version) {
+        return Err(corrupt(&format!("checkpoint format {version}")));
+    }
+    let mut body = Vec::new();
+    f.take(max_bytes as u64)
+        .read_to_end(&mut body)
+        .map_err(|e| Error::io(path, e))?;
+    let _reading = Reading::new(version);
+    postcard::take_from_bytes(&body)
+        .map(|(v, _)| v)
+        .map_err(|e| corrupt(&format!("unreadable head ({e})")))
+}

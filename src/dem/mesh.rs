@@ -253,4 +253,141 @@ impl TriMesh {
             degenerate_triangles: degenerate,
         }
     }
+
+    /// The part of the mesh on the side of the plane through `point` where `normal` points
+    /// (points on the plane included), each triangle that crosses the plane cut along it; and
+    /// for each kept triangle the index of the triangle it came from. Triangles lying in the
+    /// plane are dropped. The cut leaves the mesh open along the plane: where a symmetry wall
+    /// stands on that plane, nothing reaches the open side.
+    pub fn clipped(&self, point: &Vec3, normal: &Vec3) -> (TriMesh, Vec<usize>) {
+        let n = normal.normalize();
+        // Distances within this of the plane count as on it (no slivers of round-off).
+        let eps = 1e-12 * (1.0 + point.norm());
+        let side = |v: &Vec3| {
+            let d = (v - point).dot(&n);
+            if d.abs() <= eps { 0.0 } else { d }
+        };
+        let mut out = TriMesh::default();
+        let mut origin = Vec::new();
+        for t in 0..self.len() {
+            let c = self.corners(t);
+            let d = [side(&c[0]), side(&c[1]), side(&c[2])];
+            if d.iter().all(|&x| x == 0.0) || d.iter().all(|&x| x <= 0.0) {
+                continue;
+            }
+            if d.iter().all(|&x| x >= 0.0) {
+                let base = out.vertices.len() as u32;
+                out.vertices.extend_from_slice(&c);
+                out.triangles.push([base, base + 1, base + 2]);
+                origin.push(t);
+                continue;
+            }
+            // Sutherland–Hodgman against one plane: a triangle gives 3 or 4 corners, kept in
+            // order, so the fan keeps the triangle's orientation.
+            let mut poly: Vec<Vec3> = Vec::with_capacity(4);
+            for k in 0..3 {
+                let (a, b) = (c[k], c[(k + 1) % 3]);
+                let (da, db) = (d[k], d[(k + 1) % 3]);
+                if da >= 0.0 {
+                    poly.push(a);
+                }
+                if (da > 0.0 && db < 0.0) || (da < 0.0 && db > 0.0) {
+                    poly.push(a + (b - a) * (da / (da - db)));
+                }
+            }
+            let base = out.vertices.len() as u32;
+            out.vertices.extend_from_slice(&poly);
+            for k in 1..poly.len() - 1 {
+                // A cut through a corner leaves a zero-length edge: no triangle there.
+                let shortest = [(0, k), (k, k + 1), (k + 1, 0)]
+                    .iter()
+                    .map(|&(i, j)| (poly[i] - poly[j]).norm())
+                    .fold(f64::INFINITY, f64::min);
+                if shortest > 1e-8 {
+                    let k = k as u32;
+                    out.triangles.push([base, base + k, base + k + 1]);
+                    origin.push(t);
+                }
+            }
+        }
+        // Shared corners become shared vertices again; no kept triangle has corners this
+        // close, so none collapses and `origin` stays aligned.
+        out.weld(1e-9);
+        debug_assert_eq!(out.triangles.len(), origin.len());
+        (out, origin)
+    }
+
+    /// The largest distance from a vertex to the nearest mirror image (y → −y) of a vertex,
+    /// m: zero for a mesh mirror-symmetric about the plane y = 0 (to the vertex positions).
+    pub fn mirror_asymmetry_y(&self) -> f64 {
+        let mut worst: f64 = 0.0;
+        let mut sorted: Vec<Vec3> = self.vertices.clone();
+        sorted.sort_by(|a, b| a.x.total_cmp(&b.x));
+        for v in &self.vertices {
+            let m = Vec3::new(v.x, -v.y, v.z);
+            // Nearest by a scan outwards in x from the mirror's place in the sorted list.
+            let start = sorted.partition_point(|p| p.x < m.x);
+            let mut best = f64::INFINITY;
+            for p in sorted[start..].iter() {
+                if p.x - m.x > best {
+                    break;
+                }
+                best = best.min((p - m).norm());
+            }
+            for p in sorted[..start].iter().rev() {
+                if m.x - p.x > best {
+                    break;
+                }
+                best = best.min((p - m).norm());
+            }
+            worst = worst.max(best);
+        }
+        worst
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_box_cut_on_its_mid_plane_keeps_half_its_side_area_and_every_normal() {
+        let m = TriMesh::cuboid(Vec3::new(0.0, -0.1, 0.0), Vec3::new(0.3, 0.1, 0.2));
+        let (half, origin) = m.clipped(&Vec3::zeros(), &Vec3::new(0.0, 1.0, 0.0));
+        // Kept: the +y face (0.3 × 0.2) and half of the four faces crossing the plane
+        // (2 × 0.3 × 0.1 + 2 × 0.2 × 0.1); the −y face dropped.
+        let expected = 0.06 + 0.06 + 0.04;
+        assert!((half.area() - expected).abs() < 1e-12, "{}", half.area());
+        assert_eq!(origin.len(), half.len());
+        for (t, &o) in origin.iter().enumerate() {
+            assert!((half.normal(t) - m.normal(o)).norm() < 1e-12);
+            assert!(half.corners(t).iter().all(|c| c.y >= -1e-15));
+        }
+        // Open along the cut, nowhere else: the cut's four edges are its boundary.
+        let top = half.topology(1e-15);
+        assert!(
+            top.boundary_edges >= 4 && top.non_manifold_edges == 0,
+            "{top:?}"
+        );
+        assert_eq!(top.misoriented_edges, 0);
+    }
+
+    #[test]
+    fn a_mesh_wholly_on_one_side_is_kept_or_dropped_whole() {
+        let m = TriMesh::cuboid(Vec3::new(0.0, 0.05, 0.0), Vec3::new(0.1, 0.1, 0.1));
+        let y = Vec3::new(0.0, 1.0, 0.0);
+        let (kept, _) = m.clipped(&Vec3::zeros(), &y);
+        assert_eq!(kept.len(), 12);
+        assert!((kept.area() - m.area()).abs() < 1e-15);
+        let (dropped, _) = m.clipped(&Vec3::zeros(), &(-y));
+        assert!(dropped.is_empty());
+    }
+
+    #[test]
+    fn mirror_asymmetry_measures_the_worst_vertex() {
+        let sym = TriMesh::cuboid(Vec3::new(0.0, -0.1, 0.0), Vec3::new(0.3, 0.1, 0.2));
+        assert!(sym.mirror_asymmetry_y() < 1e-15);
+        let off = TriMesh::cuboid(Vec3::new(0.0, -0.1, 0.0), Vec3::new(0.3, 0.13, 0.2));
+        assert!((off.mirror_asymmetry_y() - 0.03).abs() < 1e-12);
+    }
 }

@@ -670,3 +670,45 @@ fn a_tiled_bed_is_its_source_repeated_in_plan_with_the_seams_settled() {
     let again = prepared_bed(&spec, 7, &bed_dir(), |_| {}).unwrap();
     assert_eq!(again.sim.particles().position, p.position);
 }
+
+#[test]
+fn a_pass_on_a_symmetry_plane_reports_the_whole_tool_from_half_the_bin() {
+    let full_bed = bed();
+    let mut half_bed = full_bed.clone();
+    half_bed.spec.symmetry_plane = true;
+    let mesh = plate(0.1, 0.06);
+    assert_ne!(
+        pass_inputs(full_bed, "plate", &mesh, 0.06, 5.0),
+        pass_inputs(&half_bed, "plate", &mesh, 0.06, 5.0),
+        "a pass on the symmetry plane must not reuse the full bin's"
+    );
+    let full = pass(&mesh, 0.06, 5.0);
+    let half = pass_on(&half_bed, &mesh, &[], 0.06, 5.0).unwrap();
+    let ratio = half.result.particles as f64 / full.result.particles as f64;
+    assert!(
+        (ratio - 0.5).abs() < 0.03,
+        "half bin holds {ratio:.3} of the particles"
+    );
+    // The halves' side forces and torques about x and z cancel: exactly zero.
+    assert!(
+        half.samples
+            .iter()
+            .all(|s| s.force_n[1] == 0.0 && s.torque_nm[0] == 0.0 && s.torque_nm[2] == 0.0)
+    );
+    // The whole plate's draft, not half of it (0.64 of the full bin's here: 12 mm grains on
+    // a 100 mm plate cannot tell a bias of the plane from noise; that is measured on quick
+    // and at 4 mm, results/convergence/), and the whole cross-section's areas.
+    let draft = half.result.draft_n / full.result.draft_n;
+    assert!((0.45..1.5).contains(&draft), "draft ratio {draft:.3}");
+    // The disturbed width is the mirrored section's (half a section would give about 0.5;
+    // 1.7 here, the soil on the frictionless plane disturbed farther out).
+    let at = half.result.at_mm2 / full.result.at_mm2;
+    assert!((0.8..2.5).contains(&at), "At ratio {at:.3}");
+    // A tool that is not mirror-symmetric is refused before it runs.
+    let mut skewed = mesh.clone();
+    skewed.translate(&Vec3::new(0.0, 0.005, 0.0));
+    match pass_on(&half_bed, &skewed, &[], 0.06, 5.0) {
+        Err(e) => assert!(e.to_string().contains("not mirror-symmetric"), "{e}"),
+        Ok(_) => panic!("an asymmetric tool ran on the symmetry plane"),
+    }
+}

@@ -113,6 +113,24 @@ fn prepared_bed_with(
     mut observer: &mut dyn FnMut(Event),
 ) -> Result<Bed> {
     let path = Bed::cache_path(dir, &spec.name, seed);
+    if !path.exists()
+        && let Some(other) = same_bed_elsewhere(spec, seed, dir)?
+    {
+        // Another preset with the same bed values (one that changes only the pass): its bed,
+        // linked under this preset's name so that the next run finds it at once.
+        observer.observe(Event::Note(format!(
+            "{}: the bed of {} has this preset's values; using it",
+            spec.name,
+            other.display()
+        )));
+        #[cfg(unix)]
+        if let Some(name) = other.file_name() {
+            let _ = std::os::unix::fs::symlink(name, &path);
+        }
+        let mut bed = Bed::load(&other)?;
+        bed.spec = spec.clone();
+        return Ok(bed);
+    }
     if path.exists() {
         match Bed::load(&path) {
             // The soil file's contents count too: an edited material makes another bed.
@@ -124,12 +142,7 @@ fn prepared_bed_with(
                 // The pass settings are not stored with a bed: the bin file's hold. A preset
                 // that only changes the pass may use another's bed (a link to its file):
                 // results then carry the preset asked for, not the bed's.
-                bed.spec.name = spec.name.clone();
-                bed.spec.sleep = spec.sleep;
-                bed.spec.pass_time_step_fraction = spec.pass_time_step_fraction;
-                bed.spec.pass_rolling_model = spec.pass_rolling_model;
-                bed.spec.rolling_model = spec.rolling_model;
-                bed.spec.active_window = spec.active_window;
+                bed.spec = spec.clone();
                 return Ok(bed);
             }
             Ok(_) => observer.observe(Event::Note(format!(
@@ -153,6 +166,46 @@ fn prepared_bed_with(
         let _ = std::fs::remove_file(&partial);
     }
     Ok(bed)
+}
+
+/// A saved bed of seed `seed` in `dir` made under another preset name with `spec`'s bed
+/// values, rolling model and soil model, if there is one. Only beds whose stored preset has
+/// the same values are opened whole (a bed file is large).
+fn same_bed_elsewhere(spec: &BinSpec, seed: u64, dir: &Path) -> Result<Option<PathBuf>> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(None);
+    };
+    let suffix = format!("-{seed}.bed");
+    let mut candidates: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.ends_with(&suffix))
+                && !p.is_symlink()
+        })
+        .collect();
+    // The same search in the same order on every machine.
+    candidates.sort();
+    /// A bed file's first field.
+    #[derive(Deserialize)]
+    struct Head {
+        spec: BinSpec,
+    }
+    let model = bed_model(spec)?;
+    for c in candidates {
+        let same_values = checkpoint::load_head::<Head>(&c, 1 << 16)
+            .is_ok_and(|h| h.spec.preset.same_bed(&spec.preset));
+        if same_values
+            && let Ok(bed) = Bed::load(&c)
+            && bed.spec.preset.same_bed(&spec.preset)
+            && bed.sim.config().rolling_model == spec.rolling_model
+            && bed.model == model
+        {
+            return Ok(Some(c));
+        }
+    }
+    Ok(None)
 }
 
 /// The state of a bed preparation after its last finished layer.
@@ -494,7 +547,7 @@ pub fn settling(t: f64, t_end: f64, ke_per_particle: f64) -> Event {
 
 /// Runs until the kinetic energy per particle is that of 5 mm/s (after at least `min_t`)
 /// or for `max_t`.
-fn settle(
+pub(super) fn settle(
     sim: &mut Simulation,
     max_t: f64,
     min_t: f64,

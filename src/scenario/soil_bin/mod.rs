@@ -12,4 +12,5 @@ pub mod pass_case;
 pub mod spec;
 pub mod steady_rule;
 pub mod steady_window;
+pub mod symmetry;
 pub mod tool_pass;

@@ -98,6 +98,10 @@ pub struct PresetEntry {
     /// small enough, or at the travel limit; absent: it runs to the travel limit.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub until_steady: Option<UntilSteady>,
+    /// Passes run on half the bin against a symmetry wall on the plane of travel, with half
+    /// the tool (`soil_bin::symmetry`); forces reported for the whole tool. Absent: false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub symmetry_plane: bool,
     /// The bed is another preset's bed repeated in plan (a study-size bin without the hours of
     /// raining and pressing a bed that large); absent: the bed is prepared layer by layer.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -221,6 +225,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
         let active_window = take(&mut map, "active_window")?;
         let bed_seeds = take(&mut map, "bed_seeds")?;
         let until_steady = take(&mut map, "until_steady")?;
+        let symmetry_plane = take(&mut map, "symmetry_plane")?.unwrap_or(false);
         let tiled_from = take(&mut map, "tiled_from")?;
         let preset =
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
@@ -233,6 +238,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
             active_window,
             bed_seeds,
             until_steady,
+            symmetry_plane,
             tiled_from,
         })
     }
@@ -270,6 +276,10 @@ pub struct BinSpec {
     /// [`PresetEntry`]).
     #[serde(skip)]
     pub until_steady: Option<UntilSteady>,
+    /// Passes on half the bin against a symmetry wall (not stored with a bed; see
+    /// [`PresetEntry`]).
+    #[serde(skip)]
+    pub symmetry_plane: bool,
     /// How the bed is made when it repeats another preset's (not stored with a bed: the
     /// bed's own values say what it is; see [`PresetEntry`]).
     #[serde(skip)]
@@ -322,6 +332,7 @@ impl BinSpec {
             active_window,
             bed_seeds,
             until_steady,
+            symmetry_plane,
             tiled_from,
         } = entry;
         if let Some(seeds) = &bed_seeds {
@@ -365,6 +376,7 @@ impl BinSpec {
             active_window,
             bed_seeds,
             until_steady,
+            symmetry_plane,
             tiling: None,
         };
         spec.validate(&path.display().to_string())?;

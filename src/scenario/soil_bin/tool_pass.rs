@@ -7,6 +7,7 @@ use super::disturbance::{DisturbanceConfig, DisturbanceReport, disturbance_metri
 use super::spec::BinPreset;
 use super::steady_rule::{Steadiness, SteadyRule};
 use super::steady_window::{SteadyWindow, SteadyWindowOptions, steady_window, window_over};
+use super::symmetry;
 use crate::dem::ActiveRegion;
 use crate::dem::checkpoint;
 use crate::dem::mesh::{TriMesh, Vec3};
@@ -14,6 +15,7 @@ use crate::dem::simulation::Simulation;
 use crate::dem::surface::{Motion, MovingMesh};
 use crate::design::ToolPart;
 use crate::error::{Error, Result};
+use crate::observe::Event;
 use crate::observe::Observer;
 use crate::stats::batch_means;
 use serde::{Deserialize, Serialize};
@@ -288,6 +290,9 @@ pub fn pass_inputs(
     // Added only when set, so that every pass run to its travel limit keeps its key.
     if let Some(u) = pass.until_steady {
         content["until_steady"] = serde_json::json!(u);
+    }
+    if pass.symmetry_plane {
+        content["symmetry_plane"] = serde_json::json!(true);
     }
     h.bytes(content.to_string().as_bytes());
     h.bytes(&bed.seed.to_le_bytes());
@@ -594,7 +599,18 @@ pub fn run_tool_pass(
     );
     let started = std::time::Instant::now();
     let mut warnings = Vec::new();
-    let mut state = start_or_resume(bed, design_name, mesh, &k, case, resume, &mut warnings)?;
+    // On a symmetry plane the pass runs with the tool's +y half (the key is the whole tool's).
+    let half = if bed.spec.symmetry_plane {
+        Some(symmetry::half_tool(design_name, mesh, parts)?)
+    } else {
+        None
+    };
+    let (mesh, parts) = match &half {
+        Some((m, p)) => (m, p.as_slice()),
+        None => (mesh, parts),
+    };
+    let (mut state, start) =
+        start_or_resume(bed, design_name, mesh, &k, case, resume, &mut warnings)?;
     let wall_before = state.wall_before_s;
     let ended_by = advance(
         bed,
@@ -610,7 +626,10 @@ pub fn run_tool_pass(
     let wall_s = wall_before + started.elapsed().as_secs_f64();
     let draft = draft_statistics(&k.times(), &state.samples)?;
     let sim = state.sim;
-    let before: Vec<Vec3> = bed.sim.particles().position.clone();
+    let before = match start {
+        Some(p) => p,
+        None => start_positions(bed)?,
+    };
     let (disturbance, dcfg) = measure_disturbance(bed, &k, &sim, &before, working_depth_m)?;
     let m = &disturbance.mean;
     let cloud_steps = state.cloud_steps.max(1) as f64;
@@ -678,8 +697,29 @@ impl Kinematics {
     }
 }
 
-/// The pass's checkpoint if it is this case's, else a fresh pass: the bed with the tool
-/// outside its entry wall and the pass's own step, rolling model and sleep settings.
+/// The soil a pass starts from: the bed, or on a symmetry plane its half
+/// ([`symmetry::half_bed`]).
+fn start_soil(bed: &Bed) -> Result<Simulation> {
+    if bed.spec.symmetry_plane {
+        symmetry::half_bed(bed, &mut |_: Event| {})
+    } else {
+        Ok(bed.sim.clone())
+    }
+}
+
+/// Where the pass's soil starts, for the disturbance of a resumed pass (on a symmetry plane
+/// the half bed is made again: it comes out the same, bit for bit).
+fn start_positions(bed: &Bed) -> Result<Vec<Vec3>> {
+    Ok(if bed.spec.symmetry_plane {
+        start_soil(bed)?.particles().position.clone()
+    } else {
+        bed.sim.particles().position.clone()
+    })
+}
+
+/// The pass's checkpoint if it is this case's, else a fresh pass: the bed (or its half) with
+/// the tool outside its entry wall and the pass's own step, rolling model and sleep settings;
+/// and for a fresh pass where its soil starts.
 fn start_or_resume(
     bed: &Bed,
     design_name: &str,
@@ -688,16 +728,17 @@ fn start_or_resume(
     case: String,
     resume: Option<&Path>,
     warnings: &mut Vec<String>,
-) -> Result<PassState> {
+) -> Result<(PassState, Option<Vec<Vec3>>)> {
     match resume
         .filter(|p| p.exists())
         .map(checkpoint::load_state::<PassState>)
     {
-        Some(Ok(s)) if s.case == case => return Ok(s),
+        Some(Ok(s)) if s.case == case => return Ok((s, None)),
         Some(Err(e)) => warnings.push(format!("{e}; starting the pass again")),
         _ => {}
     }
-    let mut sim = bed.sim.clone();
+    let mut sim = start_soil(bed)?;
+    let start = sim.particles().position.clone();
     // A prescribed tool can drive soil against soil harder than gravity ever does; the guard
     // is there to catch blow-ups, not jams.
     sim.set_max_overlap_fraction(TOOL_PASS_OVERLAP_LIMIT);
@@ -721,14 +762,15 @@ fn start_or_resume(
         sim.set_rolling_model(m);
     }
     sim.set_sleep(bed.spec.sleep)?;
-    Ok(PassState {
+    let state = PassState {
         case,
         sim,
         samples: Vec::new(),
         cloud: vec![Vec3::zeros(); mesh.len()],
         cloud_steps: 0,
         wall_before_s: 0.0,
-    })
+    };
+    Ok((state, Some(start)))
 }
 
 /// Records force samples until the travel limit, or (with the preset's `until_steady`) until
@@ -863,6 +905,11 @@ fn record(
     }
     let n = steps as f64;
     let m = &state.sim.meshes()[tool_index];
+    if bed.spec.symmetry_plane {
+        f = symmetry::whole_force(f);
+        tq = symmetry::whole_torque(tq);
+        part_f = part_f.map(symmetry::whole_force);
+    }
     Ok(ForceSample {
         t_s: state.sim.time(),
         force_n: (f / n).into(),
@@ -1004,13 +1051,16 @@ fn measure_disturbance(
         .iter()
         .map(|&t| layer_of(t).min(2))
         .collect();
-    let report = disturbance_metrics(
-        before,
-        &sim.particles().position,
-        &sim.particles().radius,
-        &layers,
-        &dcfg,
-    )?;
+    let p = sim.particles();
+    let report = if bed.spec.symmetry_plane {
+        // The half and its mirror image: the whole bin's cross-section.
+        let (b, _) = symmetry::mirrored(before, &layers);
+        let (a, layers) = symmetry::mirrored(&p.position, &layers);
+        let (_, radius) = symmetry::mirrored(&p.position, &p.radius);
+        disturbance_metrics(&b, &a, &radius, &layers, &dcfg)?
+    } else {
+        disturbance_metrics(before, &p.position, &p.radius, &layers, &dcfg)?
+    };
     Ok((report, dcfg))
 }
 
