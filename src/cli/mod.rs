@@ -12,6 +12,7 @@ mod optimise;
 mod repose;
 mod run_case;
 mod shear;
+mod steady;
 mod table1;
 mod till;
 mod verify;
@@ -34,6 +35,8 @@ enum Command {
     Till(till::TillArgs),
     /// The study's comparison: CSS, CBSH, CBSA at 3, 5, 7 km/h on one shared bed (the main job).
     Compare(till::CompareArgs),
+    /// Judge finished passes by the steady rule: a table and a plot of the draft along travel.
+    Steady(steady::SteadyArgs),
     /// Virtual angle-of-repose test of one layer by metered pour (funnel or lifted cylinder): outcome, silhouette angle, PNG, VTK.
     Repose(repose::ReposeArgs),
     /// Virtual direct-shear box of one soil layer: Mohr–Coulomb c and φ (curves, plots, result.json).
@@ -74,6 +77,7 @@ pub fn main() -> anyhow::Result<()> {
         Command::Shear(a) => shear::run(a),
         Command::Till(a) => till::run(a),
         Command::Compare(a) => till::compare(a),
+        Command::Steady(a) => steady::run(a),
         Command::Design(c) => design::run(c),
         Command::DraftModel(a) => draft_model::run(a),
         Command::Inspect(a) => inspect::run(a),

@@ -395,7 +395,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
             for (_, d) in &designs {
                 for &speed in &a.speeds_kmh {
                     let dir = compare_case_dir(&root, d.name(), speed, seed);
-                    let (r, s) = read_case(&dir).with_context(|| {
+                    let (r, s) = subsoil::scenario::soil_bin::outputs::read_case(&dir).with_context(|| {
                         format!(
                             "--report-only: {} at {speed} km/h on bed {seed} is not finished in {}; run compare without --report-only",
                             d.name(),
@@ -444,18 +444,6 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         }
     }
     report_comparison(&a, &root, &bed.spec.name, &cases, &series, started)
-}
-
-/// A finished case folder's summary and force records.
-fn read_case(dir: &Path) -> anyhow::Result<(TillResult, Vec<ForceSample>)> {
-    let summary = dir.join("summary.json");
-    let text = std::fs::read_to_string(&summary)
-        .with_context(|| format!("reading {}", summary.display()))?;
-    let r: TillResult =
-        serde_json::from_str(&text).with_context(|| format!("reading {}", summary.display()))?;
-    let forces = dir.join("forces.csv");
-    let s = read_forces_csv(&forces).with_context(|| format!("reading {}", forces.display()))?;
-    Ok((r, s))
 }
 
 /// Writes the comparison of `cases` into `root` and prints it (or, with `--json`, the cases).

@@ -256,6 +256,18 @@ pub fn fill_standard_errors_from_case(dir: &Path, result: &mut TillResult) -> Re
     result.fill_standard_errors(&samples)
 }
 
+/// A finished case folder's `summary.json` and `forces.csv`.
+pub fn read_case(dir: &Path) -> Result<(TillResult, Vec<ForceSample>)> {
+    let path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let result: TillResult = serde_json::from_str(&text).map_err(|e| Error::Parse {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let samples = read_forces_csv(&dir.join("forces.csv"))?;
+    Ok((result, samples))
+}
+
 /// What a case folder holds for a pass of the given inputs (see [`finished_case`]).
 #[derive(Debug, Clone)]
 pub enum FinishedCase {

@@ -932,6 +932,16 @@ pub struct PassTimes {
     pub start_tip_x_m: f64,
 }
 
+/// Each record's travel of the tool tip from where it started, m: the tool moves at
+/// constant speed from t = 0, so the start is read off any record.
+pub fn travel_of(speed_kmh: f64, samples: &[ForceSample]) -> Vec<f64> {
+    let Some(first) = samples.first() else {
+        return Vec::new();
+    };
+    let start = first.tool_x_m - speed_kmh / 3.6 * first.t_s;
+    samples.iter().map(|s| s.tool_x_m - start).collect()
+}
+
 impl PassTimes {
     /// The times of a pass of a tool `length_x_m` long at `speed_kmh` in a bin of `preset`.
     pub fn of(preset: &BinPreset, length_x_m: f64, speed_kmh: f64) -> Self {
