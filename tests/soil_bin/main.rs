@@ -695,13 +695,12 @@ fn a_pass_on_a_symmetry_plane_reports_the_whole_tool_from_half_the_bin() {
             .iter()
             .all(|s| s.force_n[1] == 0.0 && s.torque_nm[0] == 0.0 && s.torque_nm[2] == 0.0)
     );
-    // The whole plate's draft, not half of it (0.64 of the full bin's here: 12 mm grains on
-    // a 100 mm plate cannot tell a bias of the plane from noise; that is measured on quick
-    // and at 4 mm, results/convergence/), and the whole cross-section's areas.
+    // The whole plate's draft, not half of it (12 mm grains on a 100 mm plate cannot tell a
+    // bias of the plane from noise; that is measured on quick and at 4 mm,
+    // results/convergence/symmetry.md), and the whole cross-section's areas.
     let draft = half.result.draft_n / full.result.draft_n;
     assert!((0.45..1.5).contains(&draft), "draft ratio {draft:.3}");
-    // The disturbed width is the mirrored section's (half a section would give about 0.5;
-    // 1.7 here, the soil on the frictionless plane disturbed farther out).
+    // The disturbed width is the mirrored section's (half a section would give about 0.5).
     let at = half.result.at_mm2 / full.result.at_mm2;
     assert!((0.8..2.5).contains(&at), "At ratio {at:.3}");
     // A tool that is not mirror-symmetric is refused before it runs.

@@ -1,6 +1,7 @@
 //! The soil-bin definition (`calibration/soil_bin.json`): bin size, layers, particle size,
 //! time step and output intervals per preset. Millimetres in the file, metres in code.
 
+use super::symmetry::SymmetryWall;
 use crate::dem::SleepSettings;
 use crate::dem::contact::rolling::RollingModel;
 use crate::error::{Error, Result};
@@ -102,6 +103,9 @@ pub struct PresetEntry {
     /// the tool (`soil_bin::symmetry`); forces reported for the whole tool. Absent: false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub symmetry_plane: bool,
+    /// How the symmetry wall holds the grains (absent: frictionless).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub symmetry_wall: Option<SymmetryWall>,
     /// The bed is another preset's bed repeated in plan (a study-size bin without the hours of
     /// raining and pressing a bed that large); absent: the bed is prepared layer by layer.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -226,6 +230,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
         let bed_seeds = take(&mut map, "bed_seeds")?;
         let until_steady = take(&mut map, "until_steady")?;
         let symmetry_plane = take(&mut map, "symmetry_plane")?.unwrap_or(false);
+        let symmetry_wall = take(&mut map, "symmetry_wall")?;
         let tiled_from = take(&mut map, "tiled_from")?;
         let preset =
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
@@ -239,6 +244,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
             bed_seeds,
             until_steady,
             symmetry_plane,
+            symmetry_wall,
             tiled_from,
         })
     }
@@ -280,6 +286,9 @@ pub struct BinSpec {
     /// [`PresetEntry`]).
     #[serde(skip)]
     pub symmetry_plane: bool,
+    /// The symmetry wall's contact (not stored with a bed; see [`PresetEntry`]).
+    #[serde(skip)]
+    pub symmetry_wall: Option<SymmetryWall>,
     /// How the bed is made when it repeats another preset's (not stored with a bed: the
     /// bed's own values say what it is; see [`PresetEntry`]).
     #[serde(skip)]
@@ -333,6 +342,7 @@ impl BinSpec {
             bed_seeds,
             until_steady,
             symmetry_plane,
+            symmetry_wall,
             tiled_from,
         } = entry;
         if let Some(seeds) = &bed_seeds {
@@ -377,6 +387,7 @@ impl BinSpec {
             bed_seeds,
             until_steady,
             symmetry_plane,
+            symmetry_wall,
             tiling: None,
         };
         spec.validate(&path.display().to_string())?;

@@ -2,11 +2,12 @@
 //! (y = 0), so half the soil and half the tool against a symmetry wall on that plane carry the
 //! whole pass at half the particles (`docs/convergence.md#symmetry-plane`).
 //!
-//! The continuum condition on a plane of symmetry is no shear across it: the wall is
-//! frictionless, without rolling friction or cohesion, and as stiff as steel (a rigid wall
+//! The continuum condition on a plane of symmetry is no shear across it: the wall is by
+//! default frictionless, without rolling friction or cohesion ([`SymmetryWall`] names the
+//! variants measured against it), and as stiff as steel (a rigid wall
 //! gives a grain the normal stiffness its mirror image would). The half bed is the full bed's
-//! +y half moved off the plane by the largest radius (a rigid shift: no grain overlaps
-//! another or the wall), settled briefly against the wall. Forces are reported for the whole
+//! +y half with the wall pressed onto the plane from outside it ([`half_bed`]), settled
+//! briefly. Forces are reported for the whole
 //! tool: draft and vertical force doubled, the side force and the torques about x and z zero
 //! (they cancel between the halves). Disturbance is measured on the half mirrored back.
 
@@ -48,9 +49,30 @@ pub fn half_tool(
     Ok((half, half_parts))
 }
 
-/// The bed's materials and a symmetry wall's: steel's elastic constants, and against every
-/// material no friction, rolling friction or cohesion.
-fn with_symmetry_material(materials: &MaterialSet, steel: usize) -> Result<(MaterialSet, usize)> {
+/// How the symmetry wall holds the grains that touch it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SymmetryWall {
+    /// No shear across the plane (the continuum condition): no friction, rolling friction or
+    /// cohesion.
+    #[default]
+    Frictionless,
+    /// No shear, but the cohesion a grain's mirror image would exert: half the soil's own
+    /// surface energy (a grain against a rigid wall has twice the effective radius of the
+    /// pair with its mirror image, and pull-off scales with γ R*).
+    Cohesive,
+    /// The soil's own friction and rolling friction and the mirror's cohesion: an upper bound,
+    /// a grain held as by rough soil.
+    Rough,
+}
+
+/// The bed's materials and a symmetry wall's: steel's elastic constants and, against each
+/// soil, the coefficients `wall` says.
+fn with_symmetry_material(
+    materials: &MaterialSet,
+    steel: usize,
+    wall: SymmetryWall,
+) -> Result<(MaterialSet, usize)> {
     let n = materials.len();
     let mut all: Vec<Material> = materials.materials().to_vec();
     all.push(Material {
@@ -62,42 +84,72 @@ fn with_symmetry_material(materials: &MaterialSet, steel: usize) -> Result<(Mate
             *materials.coefficients(i, j)
         } else {
             let other = if i < n { i } else { steel };
+            let soil = materials.coefficients(other, other);
+            let (friction, rolling, energy) = match (wall, i < n && i != steel) {
+                (_, false) | (SymmetryWall::Frictionless, _) => (0.0, 0.0, 0.0),
+                (SymmetryWall::Cohesive, true) => (0.0, 0.0, 0.5 * soil.surface_energy),
+                (SymmetryWall::Rough, true) => (
+                    soil.static_friction,
+                    soil.rolling_friction,
+                    0.5 * soil.surface_energy,
+                ),
+            };
             PairCoefficients {
                 restitution: materials.coefficients(other, steel).restitution,
-                static_friction: 0.0,
-                rolling_friction: 0.0,
-                surface_energy: 0.0,
+                static_friction: friction,
+                rolling_friction: rolling,
+                surface_energy: energy,
             }
         })
     })?;
     Ok((set, n))
 }
 
-/// The half bed a symmetric pass starts from: the bed's +y half (grains whose centre lies at
-/// y ≥ 0) shifted by the largest radius in +y, the −y side wall replaced by the symmetry
-/// wall on y = 0, the +y wall moved out by the same shift, settled for 0.05 s; its clock set
-/// to zero.
-pub fn half_bed(bed: &Bed, observer: &mut dyn Observer<Event>) -> Result<Simulation> {
+/// Time over which the symmetry wall is pushed from outside the half onto the plane, s.
+const PUSH_S: f64 = 0.05;
+/// Settling after the push, s.
+const SETTLE_S: f64 = 0.05;
+
+/// The half bed a symmetric pass starts from: the bed's grains whose centre lies at y ≥ 0 in
+/// place, the −y side wall replaced by the symmetry wall. The wall starts the largest radius
+/// below the plane (touching no grain) and is pushed onto it over 0.05 s: the grains poking
+/// across the plane are pressed into the gaps the removed half left, so the soil against the
+/// plane keeps about the bulk's density (a cut left in place, or moved off the plane, leaves a
+/// loose slot exactly where the tool's edge enters). Then settled for 0.05 s; clock zeroed.
+pub fn half_bed(
+    bed: &Bed,
+    wall: SymmetryWall,
+    observer: &mut dyn Observer<Event>,
+) -> Result<Simulation> {
     let full = &bed.sim;
-    let (materials, symmetry) = with_symmetry_material(full.materials(), bed.model.steel_index())?;
+    let (materials, symmetry) =
+        with_symmetry_material(full.materials(), bed.model.steel_index(), wall)?;
     let p = full.particles();
-    let shift = p.radius.iter().copied().fold(0.0, f64::max);
+    let reach = p.radius.iter().copied().fold(0.0, f64::max);
     let mut config = full.config().clone();
-    config.domain_min.y = -shift;
+    config.domain_min.y = -2.0 * reach;
     let mut sim = Simulation::new(config, materials)?;
-    for wall in full.walls() {
-        let mut wall = wall.clone();
-        wall.force = Vec3::zeros();
-        if wall.normal.y > 0.5 {
-            wall = PlaneWall::new(Vec3::zeros(), Vec3::new(0.0, 1.0, 0.0), symmetry);
-        } else if wall.normal.y < -0.5 {
-            wall.point.y += shift;
+    let mut plane = None;
+    for w in full.walls() {
+        let mut w = w.clone();
+        w.force = Vec3::zeros();
+        if w.normal.y > 0.5 {
+            w = PlaneWall::new(
+                Vec3::new(0.0, -reach, 0.0),
+                Vec3::new(0.0, 1.0, 0.0),
+                symmetry,
+            );
+            plane = Some(sim.walls().len());
         }
-        sim.add_wall(wall);
+        sim.add_wall(w);
     }
+    let plane = plane.ok_or_else(|| Error::Input {
+        file: format!("bed {}", bed.spec.name),
+        message: "the bed has no side wall at −y to replace by the symmetry plane".into(),
+    })?;
     for k in (0..p.len()).filter(|&k| p.position[k].y >= 0.0) {
         sim.add_particle(
-            p.position[k] + Vec3::new(0.0, shift, 0.0),
+            p.position[k],
             p.radius[k],
             usize::from(p.material[k]),
             p.tag[k],
@@ -105,11 +157,20 @@ pub fn half_bed(bed: &Bed, observer: &mut dyn Observer<Event>) -> Result<Simulat
     }
     sim.sort_spatially();
     observer.observe(Event::Note(format!(
-        "symmetry plane: {} of {} particles on the +y half, settling against the plane",
+        "symmetry plane: {} of {} particles on the +y half, pressing the plane onto them",
         sim.particles().len(),
         p.len()
     )));
-    settle(&mut sim, 0.05, 0.05, observer)?;
+    // The wall moves in steps of at most a hundredth of the reach: overlaps grow gently.
+    let dt = sim.config().time_step;
+    let moves = 100_u32;
+    let steps = ((PUSH_S / dt / f64::from(moves)).ceil() as u64).max(1);
+    for i in 1..=moves {
+        sim.walls_mut()[plane].point.y = -reach * (1.0 - f64::from(i) / f64::from(moves));
+        sim.run(steps)?;
+    }
+    sim.walls_mut()[plane].point.y = 0.0;
+    settle(&mut sim, SETTLE_S, SETTLE_S, observer)?;
     sim.set_clock(0.0, 0);
     Ok(sim)
 }
@@ -184,7 +245,7 @@ mod tests {
             surface_energy: 0.02,
         };
         let base = MaterialSet::new(vec![soil, steel], "test", |_, _| Ok(c)).unwrap();
-        let (set, k) = with_symmetry_material(&base, 1).unwrap();
+        let (set, k) = with_symmetry_material(&base, 1, SymmetryWall::Frictionless).unwrap();
         assert_eq!((set.len(), k), (3, 2));
         let wall = set.coefficients(0, k);
         assert_eq!(
@@ -198,5 +259,12 @@ mod tests {
         assert_eq!(wall.restitution, 0.4);
         assert_eq!(set.coefficients(0, 0), base.coefficients(0, 0));
         assert_eq!(set.material(k).shear_modulus, 7.9e10);
+        let (cohesive, _) = with_symmetry_material(&base, 1, SymmetryWall::Cohesive).unwrap();
+        let c = cohesive.coefficients(0, k);
+        assert_eq!((c.static_friction, c.surface_energy), (0.0, 0.01));
+        let (rough, _) = with_symmetry_material(&base, 1, SymmetryWall::Rough).unwrap();
+        let r = rough.coefficients(0, k);
+        assert_eq!((r.static_friction, r.rolling_friction), (0.5, 0.1));
+        assert_eq!(rough.coefficients(1, k).surface_energy, 0.0);
     }
 }

@@ -292,7 +292,10 @@ pub fn pass_inputs(
         content["until_steady"] = serde_json::json!(u);
     }
     if pass.symmetry_plane {
-        content["symmetry_plane"] = serde_json::json!(true);
+        content["symmetry_plane"] = serde_json::json!({
+            "half_bed": "pressed onto the plane",
+            "wall": pass.symmetry_wall.unwrap_or_default(),
+        });
     }
     h.bytes(content.to_string().as_bytes());
     h.bytes(&bed.seed.to_le_bytes());
@@ -701,7 +704,11 @@ impl Kinematics {
 /// ([`symmetry::half_bed`]).
 fn start_soil(bed: &Bed) -> Result<Simulation> {
     if bed.spec.symmetry_plane {
-        symmetry::half_bed(bed, &mut |_: Event| {})
+        symmetry::half_bed(
+            bed,
+            bed.spec.symmetry_wall.unwrap_or_default(),
+            &mut |_: Event| {},
+        )
     } else {
         Ok(bed.sim.clone())
     }
