@@ -6,7 +6,8 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use subsoil::io::plot::{Series, line_chart};
 use subsoil::scenario::soil_bin::outputs::read_case;
-use subsoil::scenario::soil_bin::tool_pass::{PassEnd, TillResult, travel_of};
+use subsoil::scenario::soil_bin::paired::paired_differences;
+use subsoil::scenario::soil_bin::tool_pass::{ForceSample, PassEnd, TillResult, travel_of};
 
 #[derive(clap::Args, Debug)]
 pub struct SteadyArgs {
@@ -19,6 +20,11 @@ pub struct SteadyArgs {
     /// Print JSON (each case's folder, summary) instead of the table.
     #[arg(long)]
     json: bool,
+    /// Also pair every case with this reference case record by record (same records' times:
+    /// the same bed and save interval), over their common window: the draft difference with
+    /// its batch-means SE and a 95 % interval, Bonferroni over the cases.
+    #[arg(long, value_name = "CASE_DIR")]
+    paired_with: Option<PathBuf>,
 }
 
 /// One Markdown row of a judged pass.
@@ -115,8 +121,70 @@ pub fn run(a: SteadyArgs) -> anyhow::Result<()> {
     for (name, _, r, _) in &cases {
         println!("{}", row(name, r));
     }
+    if let Some(reference) = &a.paired_with {
+        println!();
+        print_paired(reference, &cases)?;
+    }
     if let Some(p) = &a.plot {
         eprintln!("plot in {}", p.display());
+    }
+    Ok(())
+}
+
+type Case = (String, PathBuf, TillResult, Vec<ForceSample>);
+
+/// Each case's draft against `reference`'s, record by record ([`paired_differences`]).
+fn print_paired(reference: &std::path::Path, cases: &[Case]) -> anyhow::Result<()> {
+    const REFERENCE: &str = "reference";
+    let (base, base_samples) = read_case(reference)
+        .with_context(|| format!("reading the reference case in {}", reference.display()))?;
+    let mut results = vec![TillResult {
+        design: REFERENCE.into(),
+        ..base.clone()
+    }];
+    let mut series = vec![base_samples];
+    for (name, dir, r, samples) in cases {
+        if dir == reference {
+            continue;
+        }
+        results.push(TillResult {
+            design: name.clone(),
+            speed_kmh: base.speed_kmh,
+            seed: base.seed,
+            ..r.clone()
+        });
+        series.push(samples.clone());
+    }
+    let paired = paired_differences(&results, &series, REFERENCE, 0.95);
+    println!(
+        "Paired with {} ({}), record by record over the common window; 95 % intervals Bonferroni over {} cases:\n",
+        reference.display(),
+        base.preset,
+        paired.first().map_or(0, |p| p.comparisons)
+    );
+    println!("| case | records | window (s) | reference (N) | difference (N) | % | 95 % interval (N) | p |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for p in &paired {
+        println!(
+            "| {} | {} | {:.3}–{:.3} | {:.0} | {:+.0} ± {:.0} | {:+.1} | [{:+.0}, {:+.0}] | {:.3} |",
+            p.design,
+            p.samples,
+            p.window_s[0],
+            p.window_s[1],
+            p.reference_n,
+            p.mean_n,
+            p.se_n,
+            100.0 * p.mean_n / p.reference_n,
+            p.interval_n[0],
+            p.interval_n[1],
+            p.p
+        );
+    }
+    let missing = cases.iter().filter(|c| c.1 != reference).count() - paired.len();
+    if missing > 0 {
+        println!(
+            "\n{missing} case(s) not paired: their records are not at the reference's times or share fewer than 6 in the common window."
+        );
     }
     Ok(())
 }
