@@ -162,7 +162,9 @@ fn print_paired(reference: &std::path::Path, cases: &[Case]) -> anyhow::Result<(
         base.preset,
         paired.first().map_or(0, |p| p.comparisons)
     );
-    println!("| case | records | window (s) | reference (N) | difference (N) | % | 95 % interval (N) | p |");
+    println!(
+        "| case | records | window (s) | reference (N) | difference (N) | % | 95 % interval (N) | p |"
+    );
     println!("|---|---|---|---|---|---|---|---|");
     for p in &paired {
         println!(

@@ -12,8 +12,7 @@ use subsoil::dem::mesh::{TriMesh, Vec3};
 use subsoil::design::{ToolPart, build_tool, load_design};
 use subsoil::scenario::soil_bin::bed::{Bed, MARKER_BIT, layer_of, prepared_bed};
 use subsoil::scenario::soil_bin::outputs::{
-    AwakeRow, FinishedCase, fill_standard_errors_from_case, finished_case, write_awake_by_distance,
-    write_forces_csv,
+    AwakeRow, FinishedCase, finished_case, write_awake_by_distance, write_forces_csv,
 };
 use subsoil::scenario::soil_bin::spec::{ActiveWindow, BinSpec};
 use subsoil::scenario::soil_bin::tool_pass::{
@@ -201,47 +200,14 @@ fn draft_is_zero_before_contact_positive_steady_and_rises_with_speed() {
             r.draft_sd_n
         );
         assert!(r.vertical_se_n.is_some_and(|v| v > 0.0));
-        // A summary from before the SEs existed gets the same ones back from its forces.csv.
+        // The folder as `till` and `compare` see it: a summary of the same inputs is reused,
+        // one of other inputs is not, an empty folder holds nothing.
         let dir = bed_dir().join(format!("case-{}", r.speed_kmh));
         std::fs::create_dir_all(&dir).unwrap();
         write_forces_csv(&dir.join("forces.csv"), &o.samples).unwrap();
-        let mut old = r.clone();
-        (old.draft_se_n, old.vertical_se_n) = (None, None);
-        fill_standard_errors_from_case(&dir, &mut old).unwrap();
-        let again = old.draft_se_n.unwrap();
-        assert!((again - se).abs() < 1e-4 * se, "{again} vs {se}");
-        assert_eq!(old.draft_se_df, r.draft_se_df);
-        // The folder as `till` and `compare` see it: an old summary is reused with its SE
-        // refilled, a summary of other inputs is not, an empty folder holds nothing.
         let id = pass_identity(bed(), "plate", &mesh, 0.1, r.speed_kmh);
         assert_eq!(id.key, r.inputs);
         assert!(matches!(finished_case(&dir, &id), FinishedCase::None));
-        (old.draft_se_n, old.vertical_se_n) = (None, None);
-        let summary = serde_json::to_string(&old).unwrap();
-        std::fs::write(dir.join("summary.json"), summary).unwrap();
-        match finished_case(&dir, &id) {
-            FinishedCase::Reusable { result, note } => {
-                assert!(note.is_none(), "{note:?}");
-                assert_eq!(result.draft_se_n, Some(again));
-            }
-            other => panic!("a finished case of the same inputs: {other:?}"),
-        }
-        let other_inputs = PassIdentity {
-            key: PassKey::default(),
-            legacy_key: PassKey::default(),
-            preset: id.preset.clone(),
-        };
-        assert!(matches!(
-            finished_case(&dir, &other_inputs),
-            FinishedCase::Stale(_)
-        ));
-        // A summary keyed the old way (by preset name) is reused under that name only, and
-        // comes back keyed by content; one of the same content under another preset's name
-        // is reused and relabelled.
-        let legacy = TillResult {
-            inputs: id.legacy_key.clone(),
-            ..r.clone()
-        };
         let write = |t: &TillResult| {
             std::fs::write(dir.join("summary.json"), serde_json::to_string(t).unwrap()).unwrap()
         };
@@ -249,24 +215,32 @@ fn draft_is_zero_before_contact_positive_steady_and_rises_with_speed() {
             serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
                 .unwrap()
         };
-        write(&legacy);
+        write(r);
+        match finished_case(&dir, &id) {
+            FinishedCase::Reusable { result, note } => {
+                assert!(note.is_none(), "{note:?}");
+                assert_eq!(result.draft_se_n, Some(se));
+            }
+            other => panic!("a finished case of the same inputs: {other:?}"),
+        }
+        let other_inputs = PassIdentity {
+            key: PassKey::default(),
+            preset: id.preset.clone(),
+        };
+        assert!(matches!(
+            finished_case(&dir, &other_inputs),
+            FinishedCase::Stale(_)
+        ));
+        // The same content under another preset's name is reused and relabelled.
         let renamed = PassIdentity {
             preset: "tiny-copy".into(),
             ..id.clone()
         };
-        assert!(matches!(
-            finished_case(&dir, &renamed),
-            FinishedCase::Stale(_)
-        ));
-        assert!(matches!(
-            finished_case(&dir, &id),
-            FinishedCase::Reusable { .. }
-        ));
-        assert_eq!(stored().inputs, id.key, "the old summary is upgraded");
         match finished_case(&dir, &renamed) {
             FinishedCase::Reusable { result, .. } => assert_eq!(result.preset, "tiny-copy"),
             other => panic!("the same content under another name: {other:?}"),
         }
+        assert_eq!(stored().inputs, id.key);
         assert_eq!(stored().preset, "tiny-copy");
     }
     assert!(

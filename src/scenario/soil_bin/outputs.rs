@@ -245,17 +245,6 @@ pub fn read_forces_csv(path: &Path) -> Result<Vec<ForceSample>> {
     Ok(samples)
 }
 
-/// Fills the standard errors a `summary.json` written before they existed lacks, from the
-/// `forces.csv` beside it in the case folder `dir` (a finished case is never run again for
-/// them). Nothing to do where they are present.
-pub fn fill_standard_errors_from_case(dir: &Path, result: &mut TillResult) -> Result<()> {
-    if result.draft_se_n.is_some() && result.vertical_se_n.is_some() {
-        return Ok(());
-    }
-    let samples = read_forces_csv(&dir.join("forces.csv"))?;
-    result.fill_standard_errors(&samples)
-}
-
 /// A finished case folder's `summary.json` and `forces.csv`.
 pub fn read_case(dir: &Path) -> Result<(TillResult, Vec<ForceSample>)> {
     let path = dir.join("summary.json");
@@ -271,12 +260,11 @@ pub fn read_case(dir: &Path) -> Result<(TillResult, Vec<ForceSample>)> {
 /// What a case folder holds for a pass of the given inputs (see [`finished_case`]).
 #[derive(Debug, Clone)]
 pub enum FinishedCase {
-    /// A finished pass of these inputs: reuse it. Its standard errors are filled from its
-    /// `forces.csv` where its `summary.json` predates them (`note` says when that failed).
+    /// A finished pass of these inputs: reuse it.
     Reusable {
         /// The pass's result.
         result: Box<TillResult>,
-        /// Why a standard error is missing, if one is.
+        /// What could not be done on the way (the summary relabelled), if anything.
         note: Option<String>,
     },
     /// A finished pass of other inputs (design, bed, preset or speed changed since): run again.
@@ -286,11 +274,9 @@ pub enum FinishedCase {
 }
 
 /// Whether the case folder `dir` holds a finished pass of `id` (what `till` and `compare`
-/// ask before they run a case). A summary is reusable when its key is `id.key`; one written
-/// before keys were content-based is reusable when its key is `id.legacy_key` and it was
-/// written under the same preset name. A reused summary written under another key or preset
-/// name (another preset with the same values) is rewritten with today's, so that the folder's
-/// files say what they are.
+/// ask before they run a case). A summary is reusable when its key is `id.key`. A reused
+/// summary written under another preset name (another preset with the same values) is
+/// rewritten with today's, so that the folder's files say what they are.
 pub fn finished_case(dir: &Path, id: &PassIdentity) -> FinishedCase {
     let path = dir.join("summary.json");
     let Ok(text) = std::fs::read_to_string(&path) else {
@@ -299,12 +285,11 @@ pub fn finished_case(dir: &Path, id: &PassIdentity) -> FinishedCase {
     let Ok(mut done) = serde_json::from_str::<TillResult>(&text) else {
         return FinishedCase::None;
     };
-    let legacy = done.inputs == id.legacy_key && done.preset == id.preset;
-    if done.inputs != id.key && !legacy {
+    if done.inputs != id.key {
         return FinishedCase::Stale(Box::new(done));
     }
     let mut notes = Vec::new();
-    if done.inputs != id.key || done.preset != id.preset {
+    if done.preset != id.preset {
         let relabelled = TillResult {
             inputs: id.key.clone(),
             preset: id.preset.clone(),
@@ -314,11 +299,6 @@ pub fn finished_case(dir: &Path, id: &PassIdentity) -> FinishedCase {
             Ok(()) => done = relabelled,
             Err(e) => notes.push(format!("could not update {} ({e})", path.display())),
         }
-    }
-    // A summary from before the standard errors existed: they come from its forces.csv (the
-    // case is not run again for them; summary.json is left as it was).
-    if let Err(e) = fill_standard_errors_from_case(dir, &mut done) {
-        notes.push(format!("no standard error for this case's draft ({e})"));
     }
     FinishedCase::Reusable {
         result: Box::new(done),
@@ -483,7 +463,7 @@ fn force_cloud_png(path: &Path, o: &TillOutcome, pressure: &[f64]) -> Result<()>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::soil_bin::tool_pass::tests::{example, records};
+    use crate::scenario::soil_bin::tool_pass::tests::records;
 
     fn temp_dir(name: &str) -> PathBuf {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -560,31 +540,5 @@ mod tests {
         !text.contains("tine_fx_n")
             && back.iter().all(|s| s.part_force_n.is_none())
             && back.len() == samples.len()
-    }
-
-    #[test]
-    fn an_old_case_folder_gets_its_standard_errors_from_forces_csv() {
-        let dir = temp_dir("old-case");
-        let samples = records(2);
-        write_forces_csv(&dir.join("forces.csv"), &samples).unwrap();
-        let window: Vec<f64> = samples
-            .iter()
-            .filter(|s| s.t_s >= 0.3 - 1e-9 && s.t_s <= 0.9 + 1e-9)
-            .map(|s| -s.force_n[0])
-            .collect();
-        let mean = window.iter().sum::<f64>() / window.len() as f64;
-        let mut r = example("CBSH", 3.0, mean, 0.0);
-        r.draft_se_n = None;
-        r.vertical_se_n = None;
-        fill_standard_errors_from_case(&dir, &mut r).unwrap();
-        let exact = crate::stats::batch_means(&window).unwrap().se;
-        let se = r.draft_se_n.unwrap();
-        assert!((se - exact).abs() < 1e-4 * exact, "{se} vs {exact}");
-        // Present errors are left alone; a folder without records is an error.
-        let mut new = example("CSS", 3.0, 1.0, 7.0);
-        fill_standard_errors_from_case(&dir, &mut new).unwrap();
-        assert_eq!(new.draft_se_n, Some(7.0));
-        new.draft_se_n = None;
-        assert!(fill_standard_errors_from_case(&dir.join("missing"), &mut new).is_err());
     }
 }

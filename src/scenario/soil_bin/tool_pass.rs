@@ -101,9 +101,7 @@ pub struct TillResult {
     pub draft_n: f64,
     /// Standard deviation of the draft samples in the window, N.
     pub draft_sd_n: f64,
-    /// Batch-means standard error of `draft_n`, N: the within-pass noise of the window mean
-    /// (none in summaries written before it existed, until [`TillResult::fill_standard_errors`]
-    /// recomputes it from the pass's force records).
+    /// Batch-means standard error of `draft_n`, N: the within-pass noise of the window mean.
     #[serde(default)]
     pub draft_se_n: Option<f64>,
     /// Degrees of freedom of `draft_se_n` (batches − 1).
@@ -191,55 +189,6 @@ impl TillResult {
             None => "not judged".into(),
         }
     }
-
-    /// Sets the standard errors of the draft and vertical force from the pass's force
-    /// `samples` (all of them; the window is `window_s`), for a summary written before they
-    /// existed. Refuses samples whose window mean is not `draft_n` (other records than this
-    /// result's); sample times may carry the rounding of a CSV file.
-    pub fn fill_standard_errors(&mut self, samples: &[ForceSample]) -> Result<()> {
-        let spacing = samples
-            .windows(2)
-            .map(|w| w[1].t_s - w[0].t_s)
-            .fold(f64::INFINITY, f64::min);
-        let tolerance = if spacing.is_finite() {
-            0.25 * spacing
-        } else {
-            1e-9
-        };
-        let [t0, t1] = self.window_s;
-        let window: Vec<&ForceSample> = samples
-            .iter()
-            .filter(|s| s.t_s >= t0 - tolerance && s.t_s <= t1 + tolerance)
-            .collect();
-        let draft: Vec<f64> = window.iter().map(|s| -s.force_n[0]).collect();
-        let vertical: Vec<f64> = window.iter().map(|s| s.force_n[2]).collect();
-        let mismatch = |what: &str| Error::Input {
-            file: format!(
-                "force records of {} at {} km/h",
-                self.design, self.speed_kmh
-            ),
-            message: what.to_string(),
-        };
-        if draft.len() < 2 {
-            return Err(mismatch(&format!(
-                "{} samples inside the window [{t0}, {t1}] s",
-                draft.len()
-            )));
-        }
-        let d = batch_means(&draft)?;
-        if (d.mean - self.draft_n).abs() > 1e-5 * self.draft_n.abs() + 1e-6 {
-            return Err(mismatch(&format!(
-                "the window mean of the draft is {} N, the summary's {} N: these records are of another pass",
-                d.mean, self.draft_n
-            )));
-        }
-        let v = batch_means(&vertical)?;
-        self.draft_se_n = Some(d.se);
-        self.draft_se_df = Some(d.df);
-        self.draft_se_conservative = Some(d.conservative);
-        self.vertical_se_n = Some(v.se);
-        Ok(())
-    }
 }
 
 /// The fingerprint of everything a pass's result depends on ([`pass_inputs`]): what a
@@ -320,54 +269,11 @@ fn hash_tool(
     h.f64(speed_kmh);
 }
 
-/// The key results were written with before [`pass_inputs`] became content-based: the
-/// preset's name stood for its values. A summary with this key, found for the same preset
-/// name, is the same pass ([`super::outputs::finished_case`] upgrades it).
-pub fn legacy_pass_inputs(
-    bed: &Bed,
-    design_name: &str,
-    mesh: &TriMesh,
-    working_depth_m: f64,
-    speed_kmh: f64,
-) -> PassKey {
-    let mut h = crate::dem::Fingerprint::default();
-    h.bytes(&bed.sim.state_hash().to_le_bytes());
-    h.bytes(bed.spec.name.as_bytes());
-    h.bytes(&bed.seed.to_le_bytes());
-    hash_tool(&mut h, design_name, mesh, working_depth_m, speed_kmh);
-    if let Some(s) = &bed.spec.sleep {
-        h.bytes(b"sleep");
-        for v in [s.speed_fraction, s.force_fraction, s.wake_force_fraction] {
-            h.f64(v);
-        }
-        h.bytes(&s.calm_steps.to_le_bytes());
-    }
-    if let Some(w) = &bed.spec.active_window {
-        h.bytes(b"active_window");
-        h.f64(w.ahead_mm);
-    }
-    if let Some(f) = bed.spec.pass_time_step_fraction {
-        h.bytes(b"pass_time_step_fraction");
-        h.f64(f);
-    }
-    let rolling = bed
-        .spec
-        .pass_rolling_model
-        .unwrap_or(bed.sim.config().rolling_model);
-    if !rolling.is_default() {
-        h.bytes(b"rolling_model");
-        h.bytes(&[rolling as u8]);
-    }
-    PassKey(format!("{:016x}", h.value()))
-}
-
 /// What a case folder's finished pass is matched by ([`super::outputs::finished_case`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct PassIdentity {
     /// [`pass_inputs`].
     pub key: PassKey,
-    /// [`legacy_pass_inputs`], accepted from a summary written under the same preset name.
-    pub legacy_key: PassKey,
     /// The preset the pass runs under (its result reports it).
     pub preset: String,
 }
@@ -382,7 +288,6 @@ pub fn pass_identity(
 ) -> PassIdentity {
     PassIdentity {
         key: pass_inputs(bed, design_name, mesh, working_depth_m, speed_kmh),
-        legacy_key: legacy_pass_inputs(bed, design_name, mesh, working_depth_m, speed_kmh),
         preset: bed.spec.name.clone(),
     }
 }
@@ -1210,38 +1115,5 @@ pub(crate) mod tests {
             first + stats.steadiness.first_record
         );
         assert!((stats.window.mean_n - stats.steadiness.mean_n).abs() < 1e-9);
-    }
-
-    #[test]
-    fn a_summary_without_standard_errors_still_loads_and_gets_them_from_its_records() {
-        let samples = records(4);
-        let window: Vec<f64> = samples
-            .iter()
-            .filter(|s| s.t_s >= 0.3 - 1e-9 && s.t_s <= 0.9 + 1e-9)
-            .map(|s| -s.force_n[0])
-            .collect();
-        let mean = window.iter().sum::<f64>() / window.len() as f64;
-        let mut value = serde_json::to_value(example("CSS", 5.0, mean, 1.0)).unwrap();
-        let object = value.as_object_mut().unwrap();
-        for key in [
-            "draft_se_n",
-            "draft_se_df",
-            "draft_se_conservative",
-            "vertical_se_n",
-        ] {
-            object.remove(key).unwrap();
-        }
-        let mut old: TillResult = serde_json::from_value(value).unwrap();
-        assert_eq!((old.draft_se_n, old.vertical_se_n), (None, None));
-        old.fill_standard_errors(&samples).unwrap();
-        let expected = batch_means(&window).unwrap();
-        assert_eq!(old.draft_se_n, Some(expected.se));
-        assert_eq!(old.draft_se_df, Some(expected.df));
-        // The vertical force moves with 0.3 of the draft's noise here.
-        let ratio = old.vertical_se_n.unwrap() / expected.se;
-        assert!((ratio - 0.3).abs() < 1e-9, "{ratio}");
-        // Records of another pass are refused rather than mixed in.
-        let mut other = example("CSS", 5.0, mean + 5.0, 1.0);
-        assert!(other.fill_standard_errors(&samples).is_err());
     }
 }
