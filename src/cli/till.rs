@@ -6,7 +6,7 @@ use super::run_case::{PASS_FORMAT, PassCase};
 use anyhow::Context;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use subsoil::design::{Design, build_mesh, build_tool, load_design};
+use subsoil::design::{Design, build_mesh, build_tool, features, load_design};
 use subsoil::experiment::{
     Executor, Lookup, PendingCase, ResultCache, SlurmExecutor, write_json_atomic,
 };
@@ -16,7 +16,7 @@ use subsoil::scenario::soil_bin::outputs::{
     write_awake_by_distance, write_particles, write_stored_pass, write_till_outputs,
 };
 use subsoil::scenario::soil_bin::pass_case::{PassRun, StoredPass};
-use subsoil::scenario::soil_bin::spec::UntilSteady;
+use subsoil::scenario::soil_bin::spec::{BinSpec, UntilSteady};
 use subsoil::scenario::soil_bin::tool_pass::{
     AWAKE_BAND_EDGES_M, ForceSample, PassEnd, PassEvent, TillResult, awake_by_distance,
     pass_identity, run_tool_pass,
@@ -244,6 +244,8 @@ pub fn run(a: TillArgs) -> anyhow::Result<()> {
     super::note_source(&a.design);
     let design = load_design(&a.design)?;
     let mut bed = bed_for(&a.bed)?;
+    let design_list = [(a.design.clone(), design.clone())];
+    unresolved_features(&design_list, &bed.spec);
     if let Some(se_fraction) = a.until_steady {
         let u = UntilSteady { se_fraction };
         u.validate("--until-steady")?;
@@ -407,7 +409,8 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
                 }
             }
         }
-        return report_comparison(&a, &root, &spec.name, &cases, &series, started);
+        let unresolved = unresolved_features(&designs, &spec);
+        return report_comparison(&a, &root, &spec.name, &cases, &series, &unresolved, started);
     }
     let passes = a.cache.cache();
     let beds = seeds
@@ -443,7 +446,28 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
             }
         }
     }
-    report_comparison(&a, &root, &bed.spec.name, &cases, &series, started)
+    let unresolved = unresolved_features(&designs, &bed.spec);
+    report_comparison(&a, &root, &bed.spec.name, &cases, &series, &unresolved, started)
+}
+
+/// Each design's features smaller than the preset's grain diameter, warned about on stderr.
+fn unresolved_features(designs: &[(PathBuf, Design)], spec: &BinSpec) -> Vec<(String, String)> {
+    let diameter_mm = 2e3 * spec.radius();
+    designs
+        .iter()
+        .filter_map(|(_, d)| {
+            let below = features::unresolved(d, diameter_mm);
+            (!below.is_empty()).then(|| {
+                let what = features::describe(&below);
+                eprintln!(
+                    "warning: {}: {what} below the {} preset's {diameter_mm:.0} mm grains: not resolved",
+                    d.name(),
+                    spec.name
+                );
+                (d.name().to_string(), what)
+            })
+        })
+        .collect()
 }
 
 /// Writes the comparison of `cases` into `root` and prints it (or, with `--json`, the cases).
@@ -453,10 +477,13 @@ fn report_comparison(
     preset: &str,
     cases: &[TillResult],
     series: &[Vec<ForceSample>],
+    unresolved: &[(String, String)],
     started: std::time::Instant,
 ) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
-    subsoil::scenario::soil_bin::comparison::write_comparison(root, preset, cases, series)?;
+    subsoil::scenario::soil_bin::comparison::write_comparison(
+        root, preset, cases, series, unresolved,
+    )?;
     if a.bed.json {
         let doc = serde_json::json!({ "preset": preset, "cases": cases, "wall_s": wall_s });
         println!("{}", serde_json::to_string_pretty(&doc)?);

@@ -14,6 +14,7 @@
 
 pub mod claw;
 pub mod drawing;
+pub mod features;
 pub mod file;
 pub mod grooves;
 pub mod shank;

@@ -243,6 +243,7 @@ pub fn write_comparison(
     preset: &str,
     cases: &[TillResult],
     series: &[Vec<ForceSample>],
+    unresolved: &[(String, String)],
 ) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut designs: Vec<String> = Vec::new();
@@ -480,6 +481,18 @@ pub fn write_comparison(
         md.push_str(
             "† the window was too short for the batch rule (5 batches of 3 autocorrelation \
              times); its SE is the conservative fallback.\n",
+        );
+    }
+    if !unresolved.is_empty() {
+        let _ = writeln!(
+            md,
+            "**Features below the grain diameter** (the preset's grains bridge them: their effect \
+             on the draft is not simulated here, `docs/validation.md#feature-size`): {}.\n",
+            unresolved
+                .iter()
+                .map(|(design, what)| format!("{design}: {what}"))
+                .collect::<Vec<_>>()
+                .join("; ")
         );
     }
     let _ = writeln!(
@@ -1101,7 +1114,7 @@ mod tests {
         }
         // One of CSS's passes never judged: not counted steady.
         cases[0].steadiness = None;
-        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         assert!(
             md.contains("Steady passes (docs/convergence.md): 5 of 9."),
@@ -1130,7 +1143,7 @@ mod tests {
     fn replication_is_planned_from_the_measured_noise() {
         let dir = temp_dir("replication");
         let cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
-        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         // σ = 100 N, δ = 5 % of 1600 = 80 N: 2 (2.8016 · 100 / 80)² = 24.5 → 25 passes; one pass
         // detects 2.8016 · 100 · √2 = 396 N = 24.8 % of 1600.
@@ -1151,7 +1164,7 @@ mod tests {
                 _ => shifted(i % 3, 0.0, 10 + i),
             })
             .collect();
-        write_comparison(&dir, "quick", &cases, &series).unwrap();
+        write_comparison(&dir, "quick", &cases, &series, &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         let h3 = line(&md, "| 3 | CBSH | 1 | 61 |");
         assert!(h3.ends_with("| lower draft |"), "{h3}");
@@ -1170,7 +1183,7 @@ mod tests {
         // Replicate passes: the sd between them is the scatter (here 2 passes, sd 40 N).
         let mut cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
         cases.extend(nine([[1680.0, 1780.0, 1880.0]; 3], 100.0));
-        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         // Within-cell sd: |1600 − 1680| / √2 = 56.6 N; δ = 5 % of 1640 = 82 N → 2 (2.8016 · 0.690)² = 7.5 → 8.
         let row = line(&md, "| 3 | 57 | sd between passes |");
@@ -1184,7 +1197,7 @@ mod tests {
         );
         let mut alike = cases.clone();
         alike[9].draft_n = 1600.0;
-        write_comparison(&dir, "quick", &alike, &[]).unwrap();
+        write_comparison(&dir, "quick", &alike, &[], &[]).unwrap();
         let md_alike = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         assert!(
             md_row(&md_alike, "CSS", "3").contains("| 1600.0 ± 32.7 |"),
@@ -1206,7 +1219,7 @@ mod tests {
         };
         let mut series = bed_series(1);
         series.extend(bed_series(2));
-        write_comparison(&dir, "quick", &cases, &series).unwrap();
+        write_comparison(&dir, "quick", &cases, &series, &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         assert!(md.contains("| 7 | CBSA | 2 | 61 |"), "{md}");
         let (_, pooled_section) = md.split_once("## Paired, pooled over the beds").unwrap();
@@ -1234,7 +1247,7 @@ mod tests {
             ],
             20.0,
         );
-        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         let css3 = md_row(&md, "CSS", "3");
         let cbsh3 = md_row(&md, "CBSH", "3");
@@ -1309,7 +1322,7 @@ mod tests {
                 }
             }
         }
-        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         assert!(!md.contains("need replicate beds"), "{md}");
         assert!(md.contains("Tukey's HSD on the passes"));
@@ -1332,7 +1345,7 @@ mod tests {
         let mut cases = nine([[1000.0; 3], [900.0; 3], [950.0; 3]], 10.0);
         cases[4].draft_se_n = None; // CBSH at 5 km/h
         cases.retain(|c| !(c.design == "CBSA" && c.speed_kmh == 7.0));
-        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         assert!(md_row(&md, "CBSH", "5").contains("900.0 ± —"));
         assert!(md.contains("No draft letters at 5 km/h: a pass has no draft standard error."));
@@ -1347,7 +1360,7 @@ mod tests {
     fn the_draft_by_tool_part_is_tabled_where_the_passes_have_it() {
         let dir = temp_dir("parts");
         let mut cases = nine([[1000.0; 3], [900.0; 3], [950.0; 3]], 10.0);
-        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         assert!(
             !md.contains("Draft by tool part"),
@@ -1365,7 +1378,7 @@ mod tests {
             part(ToolPart::Shank, 10.0),
             part(ToolPart::Tine, 370.0),
         ]);
-        write_comparison(&dir, "quick", &cases, &[]).unwrap();
+        write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
         let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
         let section = &md[md.find("## Draft by tool part").expect("the section")..];
         let row = line(section, "| CSS | 5 |");
