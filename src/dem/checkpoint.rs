@@ -85,15 +85,18 @@ pub(crate) fn save_state_as<T: serde::Serialize>(
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
-/// Reads a state written by [`save_state`].
-pub fn load_state<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let corrupt = |m: &str| Error::Corrupt {
-        file: path.display().to_string(),
-        message: format!("{m}; delete it to have it prepared again"),
-    };
-    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+/// An opened checkpoint past its header: the file, its format version and body length.
+struct Opened {
+    file: std::fs::File,
+    version: u32,
+    len: usize,
+}
+
+/// Opens `path` and checks its header; errors are [`Error::Corrupt`] with `corrupt`'s text.
+fn open_checked(path: &Path, corrupt: &dyn Fn(&str) -> Error) -> Result<Opened> {
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut head = [0u8; 20];
-    f.read_exact(&mut head)
+    file.read_exact(&mut head)
         .map_err(|_| corrupt("not a subsoil checkpoint (too short)"))?;
     if &head[..8] != MAGIC {
         return Err(corrupt("not a subsoil checkpoint (bad magic)"));
@@ -106,8 +109,22 @@ pub fn load_state<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     }
     let len =
         u64::from_le_bytes(head[12..20].try_into().map_err(|_| corrupt("bad header"))?) as usize;
+    Ok(Opened { file, version, len })
+}
+
+/// Reads a state written by [`save_state`].
+pub fn load_state<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let corrupt = |m: &str| Error::Corrupt {
+        file: path.display().to_string(),
+        message: format!("{m}; delete it to have it prepared again"),
+    };
+    let Opened {
+        mut file,
+        version,
+        len,
+    } = open_checked(path, &corrupt)?;
     let mut body = Vec::with_capacity(len);
-    f.read_to_end(&mut body).map_err(|e| Error::io(path, e))?;
+    file.read_to_end(&mut body).map_err(|e| Error::io(path, e))?;
     if body.len() != len {
         return Err(corrupt(&format!(
             "truncated: {} of {len} bytes",
@@ -126,19 +143,9 @@ pub fn load_head<T: serde::de::DeserializeOwned>(path: &Path, max_bytes: usize) 
         file: path.display().to_string(),
         message: m.to_string(),
     };
-    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut head = [0u8; 20];
-    f.read_exact(&mut head)
-        .map_err(|_| corrupt("not a subsoil checkpoint (too short)"))?;
-    if &head[..8] != MAGIC {
-        return Err(corrupt("not a subsoil checkpoint (bad magic)"));
-    }
-    let version = u32::from_le_bytes([head[8], head[9], head[10], head[11]]);
-    if !(OLDEST_READABLE..=VERSION).contains(&version) {
-        return Err(corrupt(&format!("checkpoint format {version}")));
-    }
+    let Opened { file, version, .. } = open_checked(path, &corrupt)?;
     let mut body = Vec::new();
-    f.take(max_bytes as u64)
+    file.take(max_bytes as u64)
         .read_to_end(&mut body)
         .map_err(|e| Error::io(path, e))?;
     let _reading = Reading::new(version);
