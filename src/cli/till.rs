@@ -447,7 +447,15 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         }
     }
     let unresolved = unresolved_features(&designs, &bed.spec);
-    report_comparison(&a, &root, &bed.spec.name, &cases, &series, &unresolved, started)
+    report_comparison(
+        &a,
+        &root,
+        &bed.spec.name,
+        &cases,
+        &series,
+        &unresolved,
+        started,
+    )
 }
 
 /// Each design's features smaller than the preset's grain diameter, warned about on stderr.

@@ -124,7 +124,8 @@ pub fn load_state<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
         len,
     } = open_checked(path, &corrupt)?;
     let mut body = Vec::with_capacity(len);
-    file.read_to_end(&mut body).map_err(|e| Error::io(path, e))?;
+    file.read_to_end(&mut body)
+        .map_err(|e| Error::io(path, e))?;
     if body.len() != len {
         return Err(corrupt(&format!(
             "truncated: {} of {len} bytes",

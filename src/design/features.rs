@@ -92,7 +92,13 @@ mod tests {
         let coarse: Vec<&str> = unresolved(&cbsa, 20.0).iter().map(|f| f.name).collect();
         assert_eq!(
             coarse,
-            ["tine thickness", "shank bevel", "groove width", "groove depth", "ridge between grooves"]
+            [
+                "tine thickness",
+                "shank bevel",
+                "groove width",
+                "groove depth",
+                "ridge between grooves"
+            ]
         );
         assert_eq!(
             describe(&unresolved(&cbsa, 8.0)),

@@ -685,3 +685,51 @@ fn a_pass_on_a_symmetry_plane_reports_the_whole_tool_from_half_the_bin() {
         Ok(_) => panic!("an asymmetric tool ran on the symmetry plane"),
     }
 }
+
+#[test]
+fn a_bed_tiled_with_its_copies_shifted_keeps_a_whole_copy_on_the_plane_of_travel() {
+    let source = bed();
+    let dir = bed_dir().join("tiled-offset");
+    std::fs::create_dir_all(dir.join("calibration")).unwrap();
+    std::fs::copy(
+        root().join("calibration/table1.json"),
+        dir.join("calibration/table1.json"),
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(root().join("calibration/soil_bin.json")).unwrap();
+    let file: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let tiny = file["presets"]["tiny"].clone();
+    let mut wide = tiny.clone();
+    wide["width_mm"] = 720.0.into();
+    wide["tiled_from"] =
+        serde_json::json!({ "preset": "tiny", "nx": 1, "ny": 2, "offset_y_fraction": 0.5 });
+    let bin = dir.join("calibration/bin.json");
+    let presets = serde_json::json!({ "description": "offset tiling test",
+        "presets": { "tiny": tiny, "tiny-1x2-offset": wide } });
+    std::fs::write(&bin, presets.to_string()).unwrap();
+    let spec = BinSpec::load(&bin, "tiny-1x2-offset").unwrap();
+    let tiled = prepared_bed(&spec, 7, &bed_dir(), |_| {}).unwrap();
+    let (p, n) = (tiled.sim.particles(), source.sim.particles().len());
+    // Two copies' worth: a whole one in the middle, two halves cut at the side walls, less
+    // the grains whose centres lie within a radius of a side wall (2 × 12 mm of a 360 mm copy
+    // here: 6.7 % of one copy at the mean density, a little more in the bulk where the cut is).
+    let lost = 2 * n - p.len();
+    assert!(p.len() < 2 * n && lost < n / 10, "{} of {}", p.len(), 2 * n);
+    // The middle copy is the source where it stood: as many grains within its width.
+    let middle = p.position.iter().filter(|x| x.y.abs() < 0.18).count();
+    assert!(middle.abs_diff(n) < n / 50, "{middle} of {n}");
+    assert!(
+        p.position
+            .iter()
+            .zip(&p.radius)
+            .all(|(x, r)| x.y.abs() < 0.36 + 0.1 * r)
+    );
+    // A shift of a whole copy or more is refused.
+    let mut bad = presets.clone();
+    bad["presets"]["tiny-1x2-offset"]["tiled_from"]["offset_y_fraction"] = 1.0.into();
+    std::fs::write(&bin, bad.to_string()).unwrap();
+    let e = BinSpec::load(&bin, "tiny-1x2-offset")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("offset_y_fraction"), "{e}");
+}

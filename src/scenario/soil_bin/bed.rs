@@ -4,7 +4,7 @@
 //! tagged in the plough layer, checkpointed and reused by every tool pass of that preset
 //! and seed.
 
-use super::spec::BinSpec;
+use super::spec::{BinSpec, Tiling};
 use crate::dem::checkpoint;
 use crate::dem::material::MaterialSet;
 use crate::dem::mesh::Vec3;
@@ -154,7 +154,7 @@ fn prepared_bed_with(
     }
     if let Some(t) = &spec.tiling {
         let source = prepared_bed_with(&t.source, seed, dir, observer)?;
-        let bed = tile_bed(&source, spec, t.nx, t.ny, &mut observer)?;
+        let bed = tile_bed(&source, spec, t, &mut observer)?;
         bed.save(&path)?;
         return Ok(bed);
     }
@@ -438,14 +438,16 @@ fn mark_columns(sim: &mut Simulation, spacing: f64, r: f64) {
 /// between the copies gone, marker columns tagged on the larger grid, then settled for at most
 /// the preset's `settle_max_s` (at least 0.05 s) so that the seams close. Where two copies
 /// meet, both faces were packed against a wall: the seam is a plane slightly looser than the
-/// bulk, reported in the layers' densities like any other looseness.
+/// bulk, reported in the layers' densities like any other looseness. With the tiling's
+/// `offset_y_fraction` the copies are shifted across and cut at the side walls, so that the
+/// seams can be kept off the tool's path.
 pub fn tile_bed(
     source: &Bed,
     spec: &BinSpec,
-    nx: u32,
-    ny: u32,
+    tiling: &Tiling,
     observer: &mut dyn Observer<Event>,
 ) -> Result<Bed> {
+    let (nx, ny) = (tiling.nx, tiling.ny);
     let (l, w) = (source.spec.length(), source.spec.width());
     let (big_l, big_w) = (l * f64::from(nx), w * f64::from(ny));
     let cfg = source.sim.config();
@@ -469,16 +471,28 @@ pub fn tile_bed(
         sim.add_wall(wall);
     }
     let p = source.sim.particles();
+    // Shifted copies: one more across, each grain kept where it lies wholly inside the bin
+    // (the copies at the side walls are cut there; their cut faces settle against the walls).
+    let offset = tiling.offset_y_fraction * w;
+    let columns: Vec<i64> = if offset > 0.0 {
+        (-1..i64::from(ny)).collect()
+    } else {
+        (0..i64::from(ny)).collect()
+    };
     for i in 0..nx {
-        for j in 0..ny {
+        for &j in &columns {
             let shift = Vec3::new(
                 f64::from(i) * l,
-                -0.5 * big_w + (f64::from(j) + 0.5) * w,
+                -0.5 * big_w + (j as f64 + 0.5) * w + offset,
                 0.0,
             );
             for k in 0..p.len() {
+                let at = p.position[k] + shift;
+                if offset > 0.0 && at.y.abs() > 0.5 * big_w - p.radius[k] {
+                    continue;
+                }
                 sim.add_particle(
-                    p.position[k] + shift,
+                    at,
                     p.radius[k],
                     usize::from(p.material[k]),
                     p.tag[k] & !MARKER_BIT,

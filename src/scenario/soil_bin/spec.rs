@@ -128,6 +128,12 @@ pub struct TiledFrom {
     pub nx: u32,
     /// Copies across.
     pub ny: u32,
+    /// Shift of the copies across, as a fraction of one copy's width (0 to 1; absent: 0). With
+    /// two copies and 0.5 one whole copy lies on the plane of travel and the seams at a quarter
+    /// of the bin's width either side, off the tool's path; the copies at the side walls are
+    /// cut there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset_y_fraction: Option<f64>,
 }
 
 /// When a pass may end before its travel limit (`docs/convergence.md`): once a window ending
@@ -179,6 +185,8 @@ pub struct Tiling {
     pub nx: u32,
     /// Copies across.
     pub ny: u32,
+    /// Shift of the copies across, a fraction of a copy's width ([`TiledFrom`]).
+    pub offset_y_fraction: f64,
 }
 
 /// A frozen far field for a tool pass (`docs/physics.md#sleeping-particles`): at the pass's
@@ -467,10 +475,19 @@ impl BinSpec {
                 ),
             ));
         }
+        let offset = t.offset_y_fraction.unwrap_or(0.0);
+        if !(0.0..1.0).contains(&offset) {
+            return Err(Error::field(
+                file,
+                "tiled_from.offset_y_fraction",
+                format!("is {offset}; must lie in [0, 1) of a copy's width"),
+            ));
+        }
         Ok(Tiling {
             source: Box::new(source),
             nx: t.nx,
             ny: t.ny,
+            offset_y_fraction: offset,
         })
     }
 
