@@ -699,14 +699,19 @@ fn a_bed_tiled_with_its_copies_shifted_keeps_a_whole_copy_on_the_plane_of_travel
     let text = std::fs::read_to_string(root().join("calibration/soil_bin.json")).unwrap();
     let file: serde_json::Value = serde_json::from_str(&text).unwrap();
     let tiny = file["presets"]["tiny"].clone();
-    let mut wide = tiny.clone();
-    wide["width_mm"] = 720.0.into();
-    wide["tiled_from"] =
-        serde_json::json!({ "preset": "tiny", "nx": 1, "ny": 2, "offset_y_fraction": 0.5 });
+    let mut plain = tiny.clone();
+    plain["width_mm"] = 720.0.into();
+    plain["tiled_from"] = serde_json::json!({ "preset": "tiny", "nx": 1, "ny": 2 });
+    let mut wide = plain.clone();
+    wide["tiled_from"]["offset_y_fraction"] = 0.5.into();
     let bin = dir.join("calibration/bin.json");
     let presets = serde_json::json!({ "description": "offset tiling test",
-        "presets": { "tiny": tiny, "tiny-1x2-offset": wide } });
+        "presets": { "tiny": tiny, "tiny-1x2": plain, "tiny-1x2-offset": wide } });
     std::fs::write(&bin, presets.to_string()).unwrap();
+    // The unshifted bed of the same values first: the shifted one must not be taken for it.
+    let unshifted = BinSpec::load(&bin, "tiny-1x2").unwrap();
+    let first = prepared_bed(&unshifted, 7, &bed_dir(), |_| {}).unwrap();
+    assert_eq!(first.sim.particles().len(), 2 * source.sim.particles().len());
     let spec = BinSpec::load(&bin, "tiny-1x2-offset").unwrap();
     let tiled = prepared_bed(&spec, 7, &bed_dir(), |_| {}).unwrap();
     let (p, n) = (tiled.sim.particles(), source.sim.particles().len());

@@ -172,6 +172,11 @@ fn prepared_bed_with(
 /// values, rolling model and soil model, if there is one. Only beds whose stored preset has
 /// the same values are opened whole (a bed file is large).
 fn same_bed_elsewhere(spec: &BinSpec, seed: u64, dir: &Path) -> Result<Option<PathBuf>> {
+    // A tiled bed is more than its values (which source, how many copies, how shifted) and a
+    // bed file does not store how it was tiled: it is found under its own name only.
+    if spec.tiling.is_some() {
+        return Ok(None);
+    }
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Ok(None);
     };
