@@ -711,7 +711,10 @@ fn a_bed_tiled_with_its_copies_shifted_keeps_a_whole_copy_on_the_plane_of_travel
     // The unshifted bed of the same values first: the shifted one must not be taken for it.
     let unshifted = BinSpec::load(&bin, "tiny-1x2").unwrap();
     let first = prepared_bed(&unshifted, 7, &bed_dir(), |_| {}).unwrap();
-    assert_eq!(first.sim.particles().len(), 2 * source.sim.particles().len());
+    assert_eq!(
+        first.sim.particles().len(),
+        2 * source.sim.particles().len()
+    );
     let spec = BinSpec::load(&bin, "tiny-1x2-offset").unwrap();
     let tiled = prepared_bed(&spec, 7, &bed_dir(), |_| {}).unwrap();
     let (p, n) = (tiled.sim.particles(), source.sim.particles().len());
