@@ -567,11 +567,10 @@ fn a_pass_in_the_result_cache_runs_once_and_serves_any_preset_of_the_same_values
     assert_eq!(theirs.relabelled("tiny-again").result.preset, "tiny-again");
 }
 
-#[test]
-fn a_tiled_bed_is_its_source_repeated_in_plan_with_the_seams_settled() {
-    let source = bed();
-    // A bin file of its own (its soil model beside it): tiny, and tiny twice each way.
-    let dir = bed_dir().join("tiled");
+/// A folder `name` under the test's bed folder with its own `calibration/` (the soil model
+/// copied in, for a bin file written there), and the `tiny` preset's entry to build on.
+fn tiling_folder(name: &str) -> (PathBuf, serde_json::Value) {
+    let dir = bed_dir().join(name);
     std::fs::create_dir_all(dir.join("calibration")).unwrap();
     std::fs::copy(
         root().join("calibration/table1.json"),
@@ -580,7 +579,14 @@ fn a_tiled_bed_is_its_source_repeated_in_plan_with_the_seams_settled() {
     .unwrap();
     let text = std::fs::read_to_string(root().join("calibration/soil_bin.json")).unwrap();
     let file: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let tiny = file["presets"]["tiny"].clone();
+    (dir, file["presets"]["tiny"].clone())
+}
+
+#[test]
+fn a_tiled_bed_is_its_source_repeated_in_plan_with_the_seams_settled() {
+    let source = bed();
+    // A bin file of its own (its soil model beside it): tiny, and tiny twice each way.
+    let (dir, tiny) = tiling_folder("tiled");
     let mut four = tiny.clone();
     four["length_mm"] = 800.0.into();
     four["width_mm"] = 720.0.into();
@@ -689,16 +695,7 @@ fn a_pass_on_a_symmetry_plane_reports_the_whole_tool_from_half_the_bin() {
 #[test]
 fn a_bed_tiled_with_its_copies_shifted_keeps_a_whole_copy_on_the_plane_of_travel() {
     let source = bed();
-    let dir = bed_dir().join("tiled-offset");
-    std::fs::create_dir_all(dir.join("calibration")).unwrap();
-    std::fs::copy(
-        root().join("calibration/table1.json"),
-        dir.join("calibration/table1.json"),
-    )
-    .unwrap();
-    let text = std::fs::read_to_string(root().join("calibration/soil_bin.json")).unwrap();
-    let file: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let tiny = file["presets"]["tiny"].clone();
+    let (dir, tiny) = tiling_folder("tiled-offset");
     let mut plain = tiny.clone();
     plain["width_mm"] = 720.0.into();
     plain["tiled_from"] = serde_json::json!({ "preset": "tiny", "nx": 1, "ny": 2 });
