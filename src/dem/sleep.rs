@@ -287,7 +287,7 @@ pub(crate) fn decide(
 /// happens to be mid-vibration, a grain deep in a bed feels an elastic and a damping force
 /// that its window's mean (≈ 0) does not have, several of its weights; measured from that
 /// mean, half of a resting dry bed woke within 0.01 s of falling asleep, over and over
-/// (`results/BENCH.md`, session 22).
+/// (`results/BENCH.md`).
 fn sleeper(e: Entry<'_>, x: &Vec3, force: &Vec3, limits: &Limits, calm_steps: u32) -> Decision {
     let net = force + e.frozen;
     // While asleep, `calm` counts the steps of the reference's mean.
