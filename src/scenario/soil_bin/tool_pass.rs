@@ -354,10 +354,8 @@ struct Kinematics {
     start_shift: Vec3,
     length_x: f64,
     half_width: f64,
-    t_end: f64,
-    t_immersed: f64,
-    /// The tip's x where the pass starts, m.
-    start_tip_x: f64,
+    /// When the tool is immersed and stops, and where its tip starts.
+    times: PassTimes,
 }
 
 fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<Kinematics> {
@@ -399,12 +397,13 @@ fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<K
     // Tool frame: soil surface z = 0, mid-plane y = 0 (the bin's too); front just outside
     // the entry wall.
     let start_shift = Vec3::new(-(hi.x + p.tool_start_clearance_mm * 1e-3), 0.0, 0.0);
-    let PassTimes {
-        immersed_s: t_immersed,
-        end_s: t_end,
-        ..
-    } = PassTimes::of(p, length_x, speed_kmh);
-    if t_immersed >= 0.8 * t_end {
+    let times = PassTimes {
+        // The tip's own start (the same as the preset's clearance but for rounding).
+        start_tip_x_m: hi.x + start_shift.x,
+        ..PassTimes::of(p, length_x, speed_kmh)
+    };
+    let t_end = times.end_s;
+    if times.immersed_s >= 0.8 * t_end {
         return Err(Error::Input {
             file: "soil bin".into(),
             message: format!(
@@ -419,9 +418,7 @@ fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<K
         start_shift,
         length_x,
         half_width: 0.5 * width,
-        t_end,
-        t_immersed,
-        start_tip_x: hi.x + start_shift.x,
+        times,
     };
     // Refused now, not after the pass: the tip's front starts the clearance outside the entry.
     disturbance_range(bed, &k, speed * t_end - p.tool_start_clearance_mm * 1e-3)?;
@@ -532,7 +529,7 @@ pub fn run_tool_pass(
         &mut observer,
     )?;
     let wall_s = wall_before + started.elapsed().as_secs_f64();
-    let draft = draft_statistics(&k.times(), &state.samples)?;
+    let draft = draft_statistics(&k.times, &state.samples)?;
     let sim = state.sim;
     let before = match start {
         Some(p) => p,
@@ -596,12 +593,7 @@ pub fn run_tool_pass(
 impl Kinematics {
     /// The middle of the expected steady stretch, s: where the force cloud is averaged.
     fn cloud_time(&self) -> f64 {
-        0.5 * (self.t_immersed + self.t_end)
-    }
-
-    /// The tool tip's travel from where it starts, m, at a record.
-    fn travel(&self, sample: &ForceSample) -> f64 {
-        sample.tool_x_m - self.start_tip_x
+        0.5 * (self.times.immersed_s + self.times.end_s)
     }
 }
 
@@ -705,19 +697,19 @@ fn advance(
     let steps_per_checkpoint = ((p.checkpoint_interval_s / p.save_interval_s)
         .round()
         .max(1.0)) as usize;
-    let total_samples = (k.t_end / (steps_per_sample as f64 * dt)).ceil() as usize;
+    let total_samples = (k.times.end_s / (steps_per_sample as f64 * dt)).ceil() as usize;
     let tool_index = state.sim.meshes().len() - 1;
     let rule = SteadyRule::default();
     // The rule is tested whenever the tip crosses a node of its travel grid: a schedule read
     // from the records alone, the same for a resumed pass.
-    let node = |s: &ForceSample| (k.travel(s) / rule.grid_m).floor();
+    let node = |s: &ForceSample| (k.times.travel(s) / rule.grid_m).floor();
     while state.samples.len() < total_samples {
         let sample = record(bed, k, parts, state, tool_index, steps_per_sample)?;
         state.samples.push(sample);
         observer.observe(PassEvent::Sample {
             sim: &state.sim,
             sample: &sample,
-            t_end: k.t_end,
+            t_end: k.times.end_s,
         });
         let crossed = match state.samples.len() {
             1 => true,
@@ -749,7 +741,7 @@ fn steady_enough(
     se_fraction: f64,
     samples: &[ForceSample],
 ) -> Result<bool> {
-    let (travel, draft) = kinematic_records(&k.times(), samples);
+    let (travel, draft) = kinematic_records(&k.times, samples);
     if travel.len() < 4 || travel[travel.len() - 1] - travel[0] < rule.min_span_m {
         return Ok(false);
     }
@@ -763,7 +755,7 @@ fn kinematic_records(times: &PassTimes, samples: &[ForceSample]) -> (Vec<f64>, V
     samples
         .iter()
         .filter(|s| s.t_s >= times.immersed_s && s.t_s <= times.end_s + 1e-12)
-        .map(|s| (s.tool_x_m - times.start_tip_x_m, -s.force_n[0]))
+        .map(|s| (times.travel(s), -s.force_n[0]))
         .unzip()
 }
 
@@ -866,15 +858,10 @@ impl PassTimes {
             start_tip_x_m: -clearance,
         }
     }
-}
 
-impl Kinematics {
-    fn times(&self) -> PassTimes {
-        PassTimes {
-            immersed_s: self.t_immersed,
-            end_s: self.t_end,
-            start_tip_x_m: self.start_tip_x,
-        }
+    /// The tool tip's travel from where it starts at a record, m.
+    pub fn travel(&self, sample: &ForceSample) -> f64 {
+        sample.tool_x_m - self.start_tip_x_m
     }
 }
 
@@ -1077,15 +1064,17 @@ pub(crate) mod tests {
             start_shift: Vec3::zeros(),
             length_x: 0.05,
             half_width: 0.05,
-            t_end: 0.9,
-            t_immersed: 0.1,
-            start_tip_x: -0.05,
+            times: PassTimes {
+                immersed_s: 0.1,
+                end_s: 0.9,
+                start_tip_x_m: -0.05,
+            },
         };
         let samples = records(9)
             .into_iter()
             .take(90)
             .map(|mut r| {
-                let travel = r.tool_x_m - k.start_tip_x;
+                let travel = k.times.travel(&r);
                 r.force_n[0] = -(draft(travel) + 0.1 * (r.force_n[0] + 1000.0));
                 r
             })
@@ -1107,9 +1096,9 @@ pub(crate) mod tests {
         let (k, rising) = pass_records(|x| 2000.0 + 1000.0 * x);
         assert!(!steady_enough(&k, &rule, 0.02, &rising).unwrap());
         // The draft's window of a steady pass is the rule's steady window.
-        let stats = draft_statistics(&k.times(), &flat).unwrap();
+        let stats = draft_statistics(&k.times, &flat).unwrap();
         assert!(stats.steadiness.steady);
-        let first = flat.partition_point(|s| s.t_s < k.t_immersed);
+        let first = flat.partition_point(|s| s.t_s < k.times.immersed_s);
         assert_eq!(
             stats.window.first_index,
             first + stats.steadiness.first_record
