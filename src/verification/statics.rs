@@ -1,6 +1,6 @@
 //! Conservation and statics: energy at e = 1, rolling deceleration, a sphere held or rolling
 //! on a slope, a column's weight on the floor, the Rayleigh step of Table 1, and one contact
-//! per smooth mesh surface.
+//! per smooth mesh surface, on a plate thinner than the grain too.
 
 use super::CaseResult;
 use super::impacts::{sphere_on_sphere, sphere_on_wall};
@@ -55,6 +55,7 @@ pub fn conservation_and_statics() -> Result<Vec<CaseResult>> {
         0.02,
     ));
     out.extend(mesh_edges()?);
+    out.extend(thin_plate()?);
     Ok(out)
 }
 
@@ -321,6 +322,81 @@ fn mesh_edges() -> Result<Vec<CaseResult>> {
             format!("mesh contact, {name}: normal force (N)"),
             expected,
             -sim.meshes()[0].force.z,
+            1e-6,
+        ));
+    }
+    Ok(out)
+}
+
+/// A grain ten times thicker than a plate (20 mm against 2 mm: the tine's case, 8–20 mm grains
+/// on an 8 mm tine, made harder) meets the plate's narrow face, each edge and each corner
+/// once: the force along the normal from the nearest point is the one-contact Hertz force at
+/// every angle around an edge (no jump from face to edge to face), with nothing sideways.
+/// Near the narrow face the far faces' rims are in range too; they must not push.
+fn thin_plate() -> Result<Vec<CaseResult>> {
+    let m = soil("soil", 2580.0, 0.3, 1e8);
+    let steel = soil("steel", 7850.0, 0.3, 7.9e10);
+    let set = MaterialSet::new(vec![m.clone(), steel.clone()], "verification", |_, _| {
+        Ok(pair(1.0, 0.5, 0.0))
+    })?;
+    let (r, delta, t) = (0.010, 3e-4, 0.002);
+    let e_star = 1.0 / ((1.0 - 0.09) / m.youngs_modulus() + (1.0 - 0.09) / steel.youngs_modulus());
+    let expected = hertz::elastic_force(e_star, r, hertz::contact_radius(r, delta));
+    // Front (narrow) face at x = 0, top at z = 0, the broad faces at y = ±t/2.
+    let plate = TriMesh::cuboid(
+        Vec3::new(-0.1, -0.5 * t, -0.1),
+        Vec3::new(0.0, 0.5 * t, 0.0),
+    );
+    let mid = -0.05;
+    let edge = Vec3::new(0.0, 0.5 * t, mid);
+    let around = |deg: f64| {
+        let a = deg.to_radians();
+        (edge, Vec3::new(a.cos(), a.sin(), 0.0))
+    };
+    let cases = [
+        ("narrow face", (Vec3::new(0.0, 0.0, mid), Vec3::x())),
+        ("edge, 0° (its face's side)", around(0.0)),
+        ("edge, 30°", around(30.0)),
+        ("edge, 60°", around(60.0)),
+        ("edge, 90° (the broad face's side)", around(90.0)),
+        (
+            "edge to the top",
+            (Vec3::zeros(), Vec3::new(1.0, 0.0, 1.0).normalize()),
+        ),
+        (
+            "corner",
+            (
+                Vec3::new(0.0, 0.5 * t, 0.0),
+                Vec3::new(1.0, 1.0, 1.0).normalize(),
+            ),
+        ),
+    ];
+    let mut out = Vec::new();
+    for (name, (q, n)) in cases {
+        let mut cfg = SimConfig::new(1e-9, 1e-3, Vec3::repeat(-1.0), Vec3::repeat(1.0));
+        cfg.gravity = Vec3::zeros();
+        let mut sim = Simulation::new(cfg, set.clone())?;
+        sim.add_mesh(MovingMesh::new(
+            "plate",
+            plate.clone(),
+            1,
+            Motion::Fixed,
+            Vec3::zeros(),
+        ));
+        sim.add_particle(q + n * (r - delta), r, 0, 0)?;
+        sim.step()?;
+        let on_grain = -sim.meshes()[0].force;
+        let along = on_grain.dot(&n);
+        out.push(CaseResult::new(
+            format!("thin plate (2 mm, 20 mm grain), {name}: force along the normal (N)"),
+            expected,
+            along,
+            1e-6,
+        ));
+        out.push(CaseResult::new(
+            format!("thin plate, {name}: force across the normal / Hertz"),
+            0.0,
+            (on_grain - n * along).norm() / expected,
             1e-6,
         ));
     }
