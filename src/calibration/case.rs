@@ -8,7 +8,7 @@ use crate::calibration::cache::{Lookup, RunCache, RunKey};
 use crate::calibration::pipeline::AngleOfRepose;
 use crate::calibration::responses::{FunnelAngle, ShearQuantity, ShearResponse};
 use crate::error::{Error, Result};
-use crate::experiment::{Executor, PendingCase, write_json_atomic};
+use crate::experiment::Executor;
 use crate::scenario::repose::{HeapTestSpec, Outcome};
 use crate::scenario::shear_box::ShearBoxSpec;
 use crate::soil::SoilModel;
@@ -152,8 +152,7 @@ pub fn fill(
         file: "run cache".into(),
         message: "the Slurm executor returns results through the run cache: drop --no-cache".into(),
     })?;
-    let work = slurm.work_dir(dir);
-    let mut pending: BTreeMap<String, PendingCase> = BTreeMap::new();
+    let mut cases = Vec::new();
     let mut keys = BTreeMap::new();
     for (model, layer, seed) in runs {
         let key = RunKey::new(model, *layer, scenario.key(), *seed)?;
@@ -167,38 +166,27 @@ pub fn fill(
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        if pending.contains_key(&id) {
-            continue;
-        }
         let scenario_case = scenario.case().ok_or_else(|| Error::Input {
             file: "executor".into(),
             message: "this virtual test cannot be written as a case file, so it cannot run on \
                       Slurm: use --executor local"
                 .into(),
         })?;
-        let path = work.join("cases").join(format!("{id}.json"));
-        write_json_atomic(
-            &path,
-            &RunCase {
-                format: CASE_FORMAT.into(),
-                model: model.clone(),
-                layer: *layer,
-                seed: *seed,
-                scenario: scenario_case,
-                cache_dir: std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf()),
-                key_text: key.canonical()?,
-            },
-        )?;
+        let case = RunCase {
+            format: CASE_FORMAT.into(),
+            model: model.clone(),
+            layer: *layer,
+            seed: *seed,
+            scenario: scenario_case,
+            cache_dir: std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf()),
+            key_text: key.canonical()?,
+        };
         keys.insert(id.clone(), key);
-        pending.insert(id.clone(), PendingCase { id, path });
+        cases.push((id, case));
     }
-    let cases: Vec<PendingCase> = pending.into_values().collect();
-    if cases.is_empty() {
-        return Ok(());
-    }
-    let finished = |c: &PendingCase| {
-        keys.get(&c.id)
+    let finished = |id: &str| {
+        keys.get(id)
             .is_some_and(|k| matches!(cache.get(k), Ok(Lookup::Hit(_)) | Ok(Lookup::Failed(_))))
     };
-    slurm.run(&work, &cases, &finished, note)
+    slurm.fill(&slurm.work_dir(dir), cases, &finished, note)
 }

@@ -37,35 +37,38 @@ impl BedArgs {
 }
 
 /// Loads the preset and returns its (cached or freshly prepared) bed, with a progress bar.
-pub fn bed_for(a: &BedArgs) -> anyhow::Result<Bed> {
-    bed_for_seed(a, a.seed())
+pub fn bed_for(a: &BedArgs) -> anyhow::Result<(BinSpec, Bed)> {
+    let spec = spec_for(a)?;
+    let bed = bed_of(a, &spec, a.seed())?;
+    Ok((spec, bed))
 }
 
 /// The preset the arguments name, with `--soil`'s model where given.
 pub fn spec_for(a: &BedArgs) -> anyhow::Result<BinSpec> {
     super::note_source(&a.bin);
     let mut spec = BinSpec::load(&a.bin, &a.preset)?;
-    super::note_source(&spec.soil_model_path);
+    super::note_source(&spec.bed.soil_model_path);
     if let Some(soil) = &a.soil {
         spec = spec.with_soil_model(soil)?;
-        eprintln!("soil model {} (preset {})", soil.display(), spec.name);
+        eprintln!("soil model {} (preset {})", soil.display(), spec.name());
     }
     Ok(spec)
 }
 
-/// [`bed_for`] with the bed of `seed`.
-pub fn bed_for_seed(a: &BedArgs, seed: u64) -> anyhow::Result<Bed> {
-    let spec = spec_for(a)?;
+/// The bed of `spec` (the preset `a` names) and `seed`.
+pub fn bed_of(a: &BedArgs, spec: &BinSpec, seed: u64) -> anyhow::Result<Bed> {
     let pb = super::progress_bar(1000, "‰ of the stage");
     pb.set_message(format!("preparing the {} bed (seed {seed})", a.preset));
-    let bed = prepared_bed(&spec, seed, &a.beds, |e: Event| super::log_event(&pb, &e))
-        .with_context(|| format!("preparing the {} bed", a.preset))?;
+    let bed = prepared_bed(&spec.bed, seed, &a.beds, |e: Event| {
+        super::log_event(&pb, &e)
+    })
+    .with_context(|| format!("preparing the {} bed", a.preset))?;
     pb.finish_and_clear();
     Ok(bed)
 }
 
 pub fn run(a: BedArgs) -> anyhow::Result<()> {
-    let bed = bed_for(&a)?;
+    let (_, bed) = bed_for(&a)?;
     if a.json {
         let doc = serde_json::json!({
             "preset": a.preset, "seed": a.seed(), "particles": bed.sim.particles().len(),

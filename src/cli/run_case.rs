@@ -64,7 +64,7 @@ pub fn run(a: RunCaseArgs) -> anyhow::Result<()> {
     if format == PASS_FORMAT {
         let case: PassCase = serde_json::from_str(&text)
             .with_context(|| format!("reading the pass case {}", a.file.display()))?;
-        let bed = bed_for(&BedArgs {
+        let (spec, bed) = bed_for(&BedArgs {
             preset: case.preset.clone(),
             bin: case.bin.clone(),
             seed: Some(case.seed),
@@ -74,6 +74,7 @@ pub fn run(a: RunCaseArgs) -> anyhow::Result<()> {
         })?;
         let r = super::till::run_case(
             &bed,
+            &spec.pass,
             &case.design,
             case.speed_kmh,
             &case.out,

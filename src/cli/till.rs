@@ -1,22 +1,20 @@
 //! `subsoil till` (one design at one speed) and `subsoil compare` (the study's comparison).
 
-use super::bed::{BedArgs, bed_for, bed_for_seed};
+use super::bed::{BedArgs, bed_for, bed_of};
 use super::executor::ExecutorArgs;
 use super::run_case::{PASS_FORMAT, PassCase};
 use anyhow::Context;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use subsoil::design::{Design, build_mesh, build_tool, features, load_design};
-use subsoil::experiment::{
-    Executor, Lookup, PendingCase, ResultCache, SlurmExecutor, write_json_atomic,
-};
+use subsoil::experiment::{Executor, Lookup, ResultCache, SlurmExecutor};
 use subsoil::scenario::soil_bin::bed::Bed;
 use subsoil::scenario::soil_bin::outputs::{
     AwakeRow, FinishedCase, VtkSeriesWriter, finished_case, read_forces_csv,
     write_awake_by_distance, write_particles, write_stored_pass, write_till_outputs,
 };
 use subsoil::scenario::soil_bin::pass_case::{PassRun, StoredPass};
-use subsoil::scenario::soil_bin::spec::{BinSpec, UntilSteady};
+use subsoil::scenario::soil_bin::spec::{BedSpec, BinSpec, PassSettings, UntilSteady};
 use subsoil::scenario::soil_bin::tool_pass::{
     AWAKE_BAND_EDGES_M, ForceSample, PassEnd, PassEvent, TillResult, awake_by_distance,
     pass_identity, run_tool_pass,
@@ -74,8 +72,10 @@ impl PassCacheArgs {
 }
 
 /// Runs one case into `out` (or returns the finished result found there).
+#[allow(clippy::too_many_arguments)]
 pub fn run_case(
     bed: &Bed,
+    pass: &PassSettings,
     design_path: &Path,
     speed_kmh: f64,
     out: &Path,
@@ -87,6 +87,7 @@ pub fn run_case(
     let (mesh, parts) = build_tool(&design)?;
     let inputs = pass_identity(
         bed,
+        pass,
         design.name(),
         &mesh,
         design.working_depth_m(),
@@ -191,6 +192,7 @@ pub fn run_case(
     };
     let outcome = run_tool_pass(
         bed,
+        pass,
         design.name(),
         &mesh,
         &parts,
@@ -243,13 +245,13 @@ pub fn run(a: TillArgs) -> anyhow::Result<()> {
     }
     super::note_source(&a.design);
     let design = load_design(&a.design)?;
-    let mut bed = bed_for(&a.bed)?;
+    let (mut spec, bed) = bed_for(&a.bed)?;
     let design_list = [(a.design.clone(), design.clone())];
     unresolved_features(&design_list, &bed.spec);
     if let Some(se_fraction) = a.until_steady {
         let u = UntilSteady { se_fraction };
         u.validate("--until-steady")?;
-        bed.spec.until_steady = Some(u);
+        spec.pass.until_steady = Some(u);
     }
     let out = a
         .out
@@ -257,6 +259,7 @@ pub fn run(a: TillArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| default_case_dir(Path::new("results/till"), design.name(), a.speed_kmh));
     let r = run_case(
         &bed,
+        &spec.pass,
         &a.design,
         a.speed_kmh,
         &out,
@@ -384,13 +387,13 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
             "--force with --executor slurm: remove the case folders to be recomputed instead"
         );
     }
-    let seeds = compare_seeds(&a)?;
+    let spec = super::bed::spec_for(&a.bed)?;
+    let seeds = compare_seeds(&a, &spec)?;
     if a.report_only {
-        let spec = super::bed::spec_for(&a.bed)?;
         let root = a
             .out
             .clone()
-            .unwrap_or_else(|| PathBuf::from("results/compare").join(&spec.name));
+            .unwrap_or_else(|| PathBuf::from("results/compare").join(spec.name()));
         let mut cases = Vec::new();
         let mut series = Vec::new();
         for &seed in &seeds {
@@ -409,13 +412,21 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
                 }
             }
         }
-        let unresolved = unresolved_features(&designs, &spec);
-        return report_comparison(&a, &root, &spec.name, &cases, &series, &unresolved, started);
+        let unresolved = unresolved_features(&designs, &spec.bed);
+        return report_comparison(
+            &a,
+            &root,
+            spec.name(),
+            &cases,
+            &series,
+            &unresolved,
+            started,
+        );
     }
     let passes = a.cache.cache();
     let beds = seeds
         .iter()
-        .map(|&seed| bed_for_seed(&a.bed, seed))
+        .map(|&seed| bed_of(&a.bed, &spec, seed))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let bed = &beds[0];
     let root = a
@@ -424,7 +435,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| PathBuf::from("results/compare").join(&bed.spec.name));
     if let Executor::Slurm(slurm) = &executor {
         // The unfinished passes as one job array; then the loop below reuses every case.
-        submit_passes(slurm, &a, &beds, &designs, &root, &passes)?;
+        submit_passes(slurm, &a, &spec, &beds, &designs, &root, &passes)?;
     }
     let mut cases = Vec::new();
     let mut series = Vec::new();
@@ -432,7 +443,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         for (path, d) in &designs {
             for &speed in &a.speeds_kmh {
                 let dir = compare_case_dir(&root, d.name(), speed, bed.seed);
-                let r = run_case(bed, path, speed, &dir, a.vtk, a.force, &passes)?;
+                let r = run_case(bed, &spec.pass, path, speed, &dir, a.vtk, a.force, &passes)?;
                 if !a.bed.json {
                     print_result(&r);
                 }
@@ -459,7 +470,7 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
 }
 
 /// Each design's features smaller than the preset's grain diameter, warned about on stderr.
-fn unresolved_features(designs: &[(PathBuf, Design)], spec: &BinSpec) -> Vec<(String, String)> {
+fn unresolved_features(designs: &[(PathBuf, Design)], spec: &BedSpec) -> Vec<(String, String)> {
     let diameter_mm = 2e3 * spec.radius();
     designs
         .iter()
@@ -510,7 +521,7 @@ fn report_comparison(
 
 /// The beds a comparison runs on: `--seeds`, else `--seed`, else the preset's `bed_seeds`,
 /// else seed 1.
-fn compare_seeds(a: &CompareArgs) -> anyhow::Result<Vec<u64>> {
+fn compare_seeds(a: &CompareArgs, spec: &BinSpec) -> anyhow::Result<Vec<u64>> {
     if let Some(seeds) = &a.seeds {
         let mut sorted = seeds.clone();
         sorted.sort_unstable();
@@ -523,8 +534,7 @@ fn compare_seeds(a: &CompareArgs) -> anyhow::Result<Vec<u64>> {
     if let Some(seed) = a.bed.seed {
         return Ok(vec![seed]);
     }
-    let spec = subsoil::scenario::soil_bin::spec::BinSpec::load(&a.bed.bin, &a.bed.preset)?;
-    Ok(spec.bed_seeds.unwrap_or_else(|| vec![1]))
+    Ok(spec.plan.bed_seeds.clone().unwrap_or_else(|| vec![1]))
 }
 
 /// The passes of `compare` not finished in `root` as one Slurm job array of `run-case`
@@ -533,6 +543,7 @@ fn compare_seeds(a: &CompareArgs) -> anyhow::Result<Vec<u64>> {
 fn submit_passes(
     slurm: &SlurmExecutor,
     a: &CompareArgs,
+    spec: &BinSpec,
     beds: &[Bed],
     designs: &[(PathBuf, Design)],
     root: &Path,
@@ -547,7 +558,8 @@ fn submit_passes(
             let mesh = build_mesh(d)?;
             for &speed in &a.speeds_kmh {
                 let dir = compare_case_dir(root, d.name(), speed, bed.seed);
-                let inputs = pass_identity(bed, d.name(), &mesh, d.working_depth_m(), speed);
+                let inputs =
+                    pass_identity(bed, &spec.pass, d.name(), &mesh, d.working_depth_m(), speed);
                 if matches!(finished_case(&dir, &inputs), FinishedCase::Reusable { .. }) {
                     continue;
                 }
@@ -562,10 +574,9 @@ fn submit_passes(
                     .file_name()
                     .map(|n| n.to_string_lossy().into_owned())
                     .unwrap_or_default();
-                let case_path = work.join("cases").join(format!("{id}.json"));
-                write_json_atomic(
-                    &case_path,
-                    &PassCase {
+                pending.push((
+                    id.clone(),
+                    PassCase {
                         format: PASS_FORMAT.into(),
                         bin: abs(&a.bed.bin),
                         preset: a.bed.preset.clone(),
@@ -578,23 +589,16 @@ fn submit_passes(
                         vtk: a.vtk,
                         cache: (!a.cache.no_cache).then(|| abs(&a.cache.cache)),
                     },
-                )?;
-                pending.push(PendingCase {
-                    id: id.clone(),
-                    path: case_path,
-                });
+                ));
                 finished_when.insert(id, (dir, inputs));
             }
         }
     }
-    if pending.is_empty() {
-        return Ok(());
-    }
-    let finished = |c: &PendingCase| {
-        finished_when.get(&c.id).is_some_and(|(dir, inputs)| {
+    let finished = |id: &str| {
+        finished_when.get(id).is_some_and(|(dir, inputs)| {
             matches!(finished_case(dir, inputs), FinishedCase::Reusable { .. })
         })
     };
-    slurm.run(&work, &pending, &finished, &|n| eprintln!("{n}"))?;
+    slurm.fill(&work, pending, &finished, &|n| eprintln!("{n}"))?;
     Ok(())
 }

@@ -9,7 +9,7 @@ use std::path::Path;
 const MAGIC: &[u8; 8] = b"SUBSOIL\x01";
 /// The format written; bumped whenever the serialised layout changes (then the stored form of
 /// what changed keeps a reader for each older format, see `simulation/stored.rs`).
-pub const VERSION: u32 = 5;
+pub const VERSION: u32 = 6;
 /// The oldest format this build reads.
 pub const OLDEST_READABLE: u32 = 1;
 

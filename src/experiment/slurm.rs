@@ -182,6 +182,32 @@ impl SlurmExecutor {
             .unwrap_or_else(|| cache_dir.join("slurm"))
     }
 
+    /// The one way a method hands its missing runs to Slurm: writes each case's document as
+    /// `work_dir/cases/<id>.json` (an id repeated is written once) and gets them finished
+    /// ([`SlurmExecutor::run`]); `finished(id)` says when a case's result is in the cache. The
+    /// method leaves out the cases it already has.
+    pub fn fill<C: serde::Serialize>(
+        &self,
+        work_dir: &Path,
+        cases: impl IntoIterator<Item = (String, C)>,
+        finished: &dyn Fn(&str) -> bool,
+        note: &dyn Fn(String),
+    ) -> Result<()> {
+        let mut pending: Vec<PendingCase> = Vec::new();
+        for (id, case) in cases {
+            if pending.iter().any(|p| p.id == id) {
+                continue;
+            }
+            let path = work_dir.join("cases").join(format!("{id}.json"));
+            super::write_json_atomic(&path, &case)?;
+            pending.push(PendingCase { id, path });
+        }
+        if pending.is_empty() {
+            return Ok(());
+        }
+        self.run(work_dir, &pending, &|c| finished(&c.id), note)
+    }
+
     /// Gets every case of `cases` finished (`finished` says when: its result is in the cache):
     /// first waits for jobs of an earlier driver that hold any of them, then submits the
     /// unfinished ones as arrays until each is finished or has been submitted `max_attempts`

@@ -648,10 +648,10 @@ pub fn run_design_search_on(
     if let Some(soil) = &f.soil {
         spec = spec.with_soil_model(soil)?;
     }
-    let bed = prepared_bed(&spec, f.bed_seed, &paths.beds, |e: Event| {
+    let bed = prepared_bed(&spec.bed, f.bed_seed, &paths.beds, |e: Event| {
         observer.observe(SearchEvent::Bed(e))
     })?;
-    let evaluator = Evaluator::new(search, &bed, &paths.out, paths.pass_cache())?;
+    let evaluator = Evaluator::new(search, &bed, &spec.pass, &paths.out, paths.pass_cache())?;
     let names = search.variable_names();
 
     // Resume: every cached point of this search's family becomes history the optimiser reuses.

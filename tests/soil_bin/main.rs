@@ -14,7 +14,8 @@ use subsoil::scenario::soil_bin::bed::{Bed, MARKER_BIT, layer_of, prepared_bed};
 use subsoil::scenario::soil_bin::outputs::{
     AwakeRow, FinishedCase, finished_case, write_awake_by_distance, write_forces_csv,
 };
-use subsoil::scenario::soil_bin::spec::{ActiveWindow, BinSpec};
+use subsoil::scenario::soil_bin::spec::{ActiveWindow, BinSpec, PassSettings};
+use subsoil::scenario::soil_bin::symmetry::SymmetryWall;
 use subsoil::scenario::soil_bin::tool_pass::{
     AWAKE_BAND_EDGES_M, PassEvent, PassIdentity, PassKey, TillOutcome, TillResult,
     awake_by_distance, pass_identity, pass_inputs, run_tool_pass,
@@ -26,10 +27,18 @@ fn root() -> &'static Path {
 
 fn bed() -> &'static Bed {
     static BED: OnceLock<Bed> = OnceLock::new();
-    BED.get_or_init(|| {
-        let spec = BinSpec::load(&root().join("calibration/soil_bin.json"), "tiny").unwrap();
-        prepared_bed(&spec, 7, &bed_dir(), |_| {}).unwrap()
-    })
+    BED.get_or_init(|| prepared_bed(&spec().bed, 7, &bed_dir(), |_| {}).unwrap())
+}
+
+/// The `tiny` preset.
+fn spec() -> &'static BinSpec {
+    static SPEC: OnceLock<BinSpec> = OnceLock::new();
+    SPEC.get_or_init(|| BinSpec::load(&root().join("calibration/soil_bin.json"), "tiny").unwrap())
+}
+
+/// The `tiny` preset's pass settings.
+fn tiny_pass() -> PassSettings {
+    spec().pass.clone()
 }
 
 /// Where the shared bed is saved; the design search reads it from here too.
@@ -58,19 +67,22 @@ fn plate(width: f64, depth: f64) -> TriMesh {
 }
 
 fn pass(mesh: &TriMesh, depth: f64, speed: f64) -> TillOutcome {
-    pass_on(bed(), mesh, &[], depth, speed).unwrap()
+    pass_on(bed(), &tiny_pass(), mesh, &[], depth, speed).unwrap()
 }
 
 /// A quiet pass of `mesh` (its triangles labelled by `parts`, or none) through `bed`.
 fn pass_on(
     bed: &Bed,
+    settings: &PassSettings,
     mesh: &TriMesh,
     parts: &[ToolPart],
     depth: f64,
     speed: f64,
 ) -> subsoil::Result<TillOutcome> {
     let mut quiet = |_: PassEvent<'_>| {};
-    run_tool_pass(bed, "plate", mesh, parts, depth, speed, None, &mut quiet)
+    run_tool_pass(
+        bed, settings, "plate", mesh, parts, depth, speed, None, &mut quiet,
+    )
 }
 
 #[test]
@@ -78,8 +90,13 @@ fn a_pass_is_reused_only_for_the_same_inputs() {
     // What `till` and `compare` compare with a finished pass before reusing it.
     let bed = bed();
     let mesh = plate(0.1, 0.06);
-    let base = pass_inputs(bed, "plate", &mesh, 0.06, 5.0);
-    assert_eq!(base, pass_inputs(bed, "plate", &mesh.clone(), 0.06, 5.0));
+    let tiny = tiny_pass();
+    let key =
+        |bed: &Bed, pass: &PassSettings, name: &str, mesh: &TriMesh, depth: f64, speed: f64| {
+            pass_inputs(bed, pass, name, mesh, depth, speed)
+        };
+    let base = key(bed, &tiny, "plate", &mesh, 0.06, 5.0);
+    assert_eq!(base, key(bed, &tiny, "plate", &mesh.clone(), 0.06, 5.0));
     let mut edited = mesh.clone();
     edited.vertices[3].z += 1e-4;
     let mut rebuilt = bed.clone();
@@ -87,12 +104,12 @@ fn a_pass_is_reused_only_for_the_same_inputs() {
     for (what, other) in [
         (
             "tool geometry",
-            pass_inputs(bed, "plate", &edited, 0.06, 5.0),
+            key(bed, &tiny, "plate", &edited, 0.06, 5.0),
         ),
-        ("tool name", pass_inputs(bed, "plate 2", &mesh, 0.06, 5.0)),
-        ("depth", pass_inputs(bed, "plate", &mesh, 0.061, 5.0)),
-        ("speed", pass_inputs(bed, "plate", &mesh, 0.06, 5.5)),
-        ("bed", pass_inputs(&rebuilt, "plate", &mesh, 0.06, 5.0)),
+        ("tool name", key(bed, &tiny, "plate 2", &mesh, 0.06, 5.0)),
+        ("depth", key(bed, &tiny, "plate", &mesh, 0.061, 5.0)),
+        ("speed", key(bed, &tiny, "plate", &mesh, 0.06, 5.5)),
+        ("bed", key(&rebuilt, &tiny, "plate", &mesh, 0.06, 5.0)),
     ] {
         assert_ne!(base, other, "a changed {what} must not reuse the pass");
     }
@@ -101,21 +118,26 @@ fn a_pass_is_reused_only_for_the_same_inputs() {
     let mut renamed = bed.clone();
     renamed.spec.name = "tiny-copy".into();
     renamed.spec.preset.note = "another note".into();
-    assert_eq!(base, pass_inputs(&renamed, "plate", &mesh, 0.06, 5.0));
+    assert_eq!(base, key(&renamed, &tiny, "plate", &mesh, 0.06, 5.0));
     let mut longer = bed.clone();
     longer.spec.preset.max_duration_s += 0.1;
-    let mut dry = bed.clone();
-    dry.spec.pass_rolling_model = Some(RollingModel::OwnSpinImplicit);
-    let mut stepped = bed.clone();
-    stepped.spec.pass_time_step_fraction = Some(0.1);
-    for (what, other) in [
-        ("longest pass", &longer),
-        ("rolling model", &dry),
-        ("time step", &stepped),
-    ] {
+    assert_ne!(
+        base,
+        key(&longer, &tiny, "plate", &mesh, 0.06, 5.0),
+        "a changed longest pass must not reuse the pass"
+    );
+    let dry = PassSettings {
+        rolling_model: Some(RollingModel::OwnSpinImplicit),
+        ..tiny.clone()
+    };
+    let stepped = PassSettings {
+        time_step_fraction: Some(0.1),
+        ..tiny.clone()
+    };
+    for (what, other) in [("rolling model", &dry), ("time step", &stepped)] {
         assert_ne!(
             base,
-            pass_inputs(other, "plate", &mesh, 0.06, 5.0),
+            key(bed, other, "plate", &mesh, 0.06, 5.0),
             "a changed {what} must not reuse the pass"
         );
     }
@@ -205,7 +227,7 @@ fn draft_is_zero_before_contact_positive_steady_and_rises_with_speed() {
         let dir = bed_dir().join(format!("case-{}", r.speed_kmh));
         std::fs::create_dir_all(&dir).unwrap();
         write_forces_csv(&dir.join("forces.csv"), &o.samples).unwrap();
-        let id = pass_identity(bed(), "plate", &mesh, 0.1, r.speed_kmh);
+        let id = pass_identity(bed(), &tiny_pass(), "plate", &mesh, 0.1, r.speed_kmh);
         assert_eq!(id.key, r.inputs);
         assert!(matches!(finished_case(&dir, &id), FinishedCase::None));
         let write = |t: &TillResult| {
@@ -267,7 +289,7 @@ fn flat_plate_draft_rises_with_immersed_area() {
 #[test]
 fn bad_input_gives_clear_errors() {
     let error = |mesh: &TriMesh, parts: &[ToolPart], depth: f64, speed: f64| {
-        pass_on(bed(), mesh, parts, depth, speed)
+        pass_on(bed(), &tiny_pass(), mesh, parts, depth, speed)
             .err()
             .unwrap()
             .to_string()
@@ -303,6 +325,7 @@ fn a_pass_too_short_to_leave_passed_soil_is_refused_before_it_runs() {
     let mut count = |_: PassEvent<'_>| records += 1;
     let Err(e) = run_tool_pass(
         &short,
+        &tiny_pass(),
         "plate",
         &plate(0.1, 0.06),
         &[],
@@ -326,14 +349,16 @@ fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
     let mesh = plate(0.1, 0.06);
     let awake = pass(&mesh, 0.06, 5.0);
     assert!(awake.samples.iter().all(|s| s.awake_fraction == 1.0));
-    let mut sleepy = bed().clone();
-    sleepy.spec.sleep = Some(subsoil::dem::SleepSettings::default());
+    let sleepy = PassSettings {
+        sleep: Some(subsoil::dem::SleepSettings::default()),
+        ..tiny_pass()
+    };
     assert_ne!(
-        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
-        pass_inputs(&sleepy, "plate", &mesh, 0.06, 5.0),
+        pass_inputs(bed(), &tiny_pass(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(bed(), &sleepy, "plate", &mesh, 0.06, 5.0),
         "a pass with sleeping particles must not reuse one without"
     );
-    let on = pass_on(&sleepy, &mesh, &[], 0.06, 5.0).unwrap();
+    let on = pass_on(bed(), &sleepy, &mesh, &[], 0.06, 5.0).unwrap();
     let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
     assert!(f.iter().all(|a| (0.0..=1.0).contains(a)), "{f:?}");
     // The settled bed falls asleep before the plate reaches most of it (here ≈ 45 % early
@@ -392,22 +417,26 @@ fn a_pass_may_step_finer_than_its_bed() {
     // within this small bed's run-to-run scatter (±25 %, as the sleep test).
     let mesh = plate(0.1, 0.06);
     let coarse = pass(&mesh, 0.06, 5.0);
-    let mut fine = bed().clone();
-    fine.spec.pass_time_step_fraction = Some(0.5 * fine.spec.preset.time_step_fraction);
+    let fine = PassSettings {
+        time_step_fraction: Some(0.5 * bed().spec.preset.time_step_fraction),
+        ..tiny_pass()
+    };
     assert_ne!(
-        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
-        pass_inputs(&fine, "plate", &mesh, 0.06, 5.0),
+        pass_inputs(bed(), &tiny_pass(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(bed(), &fine, "plate", &mesh, 0.06, 5.0),
         "a pass at another time step must not reuse one at the bed's"
     );
-    let r = pass_on(&fine, &mesh, &[], 0.06, 5.0).unwrap();
+    let r = pass_on(bed(), &fine, &mesh, &[], 0.06, 5.0).unwrap();
     let ratio = r.result.steps as f64 / coarse.result.steps as f64;
     assert!((ratio - 2.0).abs() < 0.01, "steps fine/coarse {ratio}");
     let draft = r.result.draft_n / coarse.result.draft_n;
     assert!((draft - 1.0).abs() < 0.25, "draft fine/coarse {draft}");
     // Beyond 40 % of the Rayleigh step is refused before anything runs.
-    let mut wild = bed().clone();
-    wild.spec.pass_time_step_fraction = Some(0.9);
-    let e = pass_on(&wild, &mesh, &[], 0.06, 5.0)
+    let wild = PassSettings {
+        time_step_fraction: Some(0.9),
+        ..tiny_pass()
+    };
+    let e = pass_on(bed(), &wild, &mesh, &[], 0.06, 5.0)
         .err()
         .unwrap()
         .to_string();
@@ -421,21 +450,25 @@ fn a_pass_may_apply_rolling_friction_as_dry_friction_on_an_explicit_bed() {
     // explicit torque lets creep are held; here within 1 %, the bound allows this small bed's scatter).
     let mesh = plate(0.1, 0.06);
     let explicit = pass(&mesh, 0.06, 5.0);
-    let mut dry = bed().clone();
-    dry.spec.pass_rolling_model = Some(RollingModel::OwnSpinImplicit);
+    let dry = PassSettings {
+        rolling_model: Some(RollingModel::OwnSpinImplicit),
+        ..tiny_pass()
+    };
     assert_ne!(
-        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
-        pass_inputs(&dry, "plate", &mesh, 0.06, 5.0),
+        pass_inputs(bed(), &tiny_pass(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(bed(), &dry, "plate", &mesh, 0.06, 5.0),
         "a pass under another rolling model must not reuse one under the bed's"
     );
     // Naming the bed's own model changes nothing, the key included.
-    let mut same = bed().clone();
-    same.spec.pass_rolling_model = Some(RollingModel::OwnSpin);
+    let same = PassSettings {
+        rolling_model: Some(RollingModel::OwnSpin),
+        ..tiny_pass()
+    };
     assert_eq!(
-        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
-        pass_inputs(&same, "plate", &mesh, 0.06, 5.0)
+        pass_inputs(bed(), &tiny_pass(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(bed(), &same, "plate", &mesh, 0.06, 5.0)
     );
-    let r = pass_on(&dry, &mesh, &[], 0.06, 5.0).unwrap();
+    let r = pass_on(bed(), &dry, &mesh, &[], 0.06, 5.0).unwrap();
     assert_eq!(r.result.steps, explicit.result.steps);
     let ratio = r.result.draft_n / explicit.result.draft_n;
     eprintln!(
@@ -452,14 +485,16 @@ fn a_frozen_far_field_holds_the_soil_ahead_until_the_tool_comes() {
     // falls as the plate travels; the draft stays within this bed's run-to-run scatter (±25 %).
     let mesh = plate(0.1, 0.06);
     let awake = pass(&mesh, 0.06, 5.0);
-    let mut held = bed().clone();
-    held.spec.active_window = Some(ActiveWindow { ahead_mm: 100.0 });
+    let held = PassSettings {
+        active_window: Some(ActiveWindow { ahead_mm: 100.0 }),
+        ..tiny_pass()
+    };
     assert_ne!(
-        pass_inputs(bed(), "plate", &mesh, 0.06, 5.0),
-        pass_inputs(&held, "plate", &mesh, 0.06, 5.0),
+        pass_inputs(bed(), &tiny_pass(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(bed(), &held, "plate", &mesh, 0.06, 5.0),
         "a pass with a frozen far field must not reuse one without"
     );
-    let on = pass_on(&held, &mesh, &[], 0.06, 5.0).unwrap();
+    let on = pass_on(bed(), &held, &mesh, &[], 0.06, 5.0).unwrap();
     let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
     assert!(f[0] < 0.5, "awake at the start {}", f[0]);
     assert!(f[f.len() - 1] > f[0] + 0.2, "{f:?}");
@@ -491,7 +526,15 @@ fn the_draft_splits_over_edge_shank_and_tine_and_sums_to_the_total() {
         assert!(c.iter().any(|v| v.y.abs() < 1e-12), "{c:?}");
         assert!(c.iter().all(|v| v.y.abs() <= 0.008 + 1e-12), "{c:?}");
     }
-    let out = pass_on(bed(), &mesh, &parts, design.working_depth_m(), 5.0).unwrap();
+    let out = pass_on(
+        bed(),
+        &tiny_pass(),
+        &mesh,
+        &parts,
+        design.working_depth_m(),
+        5.0,
+    )
+    .unwrap();
     for s in &out.samples {
         let p = s.part_force_n.expect("a parametric tool has parts");
         for k in 0..3 {
@@ -531,8 +574,10 @@ fn a_pass_in_the_result_cache_runs_once_and_serves_any_preset_of_the_same_values
     use subsoil::scenario::soil_bin::pass_case::PassRun;
     let cache = ResultCache::in_dir(bed_dir().join("pass-cache"));
     let mesh = plate(0.08, 0.05);
+    let tiny = tiny_pass();
     let run_on = |bed: &'static Bed| PassRun {
         bed,
+        pass: &tiny,
         design_name: "plate",
         mesh: &mesh,
         parts: &[],
@@ -551,7 +596,7 @@ fn a_pass_in_the_result_cache_runs_once_and_serves_any_preset_of_the_same_values
     );
     assert_eq!(again.samples.len(), first.samples.len());
     // The same pass straight from the pass code: the cache holds what it measured.
-    let direct = pass_on(bed(), &mesh, &[], 0.05, 7.0).unwrap();
+    let direct = pass_on(bed(), &tiny_pass(), &mesh, &[], 0.05, 7.0).unwrap();
     assert_eq!(
         direct.result.draft_n.to_bits(),
         first.result.draft_n.to_bits()
@@ -597,7 +642,7 @@ fn a_tiled_bed_is_its_source_repeated_in_plan_with_the_seams_settled() {
     std::fs::write(&bin, presets.to_string()).unwrap();
     let spec = BinSpec::load(&bin, "tiny-2x2").unwrap();
     // The source is the shared tiny bed (same values, same soil): taken, not prepared again.
-    let tiled = prepared_bed(&spec, 7, &bed_dir(), |_| {}).unwrap();
+    let tiled = prepared_bed(&spec.bed, 7, &bed_dir(), |_| {}).unwrap();
 
     let (p, n) = (tiled.sim.particles(), source.sim.particles().len());
     assert_eq!(p.len(), 4 * n);
@@ -647,23 +692,25 @@ fn a_tiled_bed_is_its_source_repeated_in_plan_with_the_seams_settled() {
         let rel = a.bulk_density_kg_m3 / b.bulk_density_kg_m3 - 1.0;
         assert!(rel.abs() < 0.03, "{}: {rel:+.3}", a.name);
     }
-    let again = prepared_bed(&spec, 7, &bed_dir(), |_| {}).unwrap();
+    let again = prepared_bed(&spec.bed, 7, &bed_dir(), |_| {}).unwrap();
     assert_eq!(again.sim.particles().position, p.position);
 }
 
 #[test]
 fn a_pass_on_a_symmetry_plane_reports_the_whole_tool_from_half_the_bin() {
     let full_bed = bed();
-    let mut half_bed = full_bed.clone();
-    half_bed.spec.symmetry_plane = true;
+    let half_bed = PassSettings {
+        symmetry: Some(SymmetryWall::Frictionless),
+        ..tiny_pass()
+    };
     let mesh = plate(0.1, 0.06);
     assert_ne!(
-        pass_inputs(full_bed, "plate", &mesh, 0.06, 5.0),
-        pass_inputs(&half_bed, "plate", &mesh, 0.06, 5.0),
+        pass_inputs(full_bed, &tiny_pass(), "plate", &mesh, 0.06, 5.0),
+        pass_inputs(full_bed, &half_bed, "plate", &mesh, 0.06, 5.0),
         "a pass on the symmetry plane must not reuse the full bin's"
     );
     let full = pass(&mesh, 0.06, 5.0);
-    let half = pass_on(&half_bed, &mesh, &[], 0.06, 5.0).unwrap();
+    let half = pass_on(full_bed, &half_bed, &mesh, &[], 0.06, 5.0).unwrap();
     let ratio = half.result.particles as f64 / full.result.particles as f64;
     assert!(
         (ratio - 0.5).abs() < 0.03,
@@ -686,7 +733,7 @@ fn a_pass_on_a_symmetry_plane_reports_the_whole_tool_from_half_the_bin() {
     // A tool that is not mirror-symmetric is refused before it runs.
     let mut skewed = mesh.clone();
     skewed.translate(&Vec3::new(0.0, 0.005, 0.0));
-    match pass_on(&half_bed, &skewed, &[], 0.06, 5.0) {
+    match pass_on(full_bed, &half_bed, &skewed, &[], 0.06, 5.0) {
         Err(e) => assert!(e.to_string().contains("not mirror-symmetric"), "{e}"),
         Ok(_) => panic!("an asymmetric tool ran on the symmetry plane"),
     }
@@ -707,13 +754,13 @@ fn a_bed_tiled_with_its_copies_shifted_keeps_a_whole_copy_on_the_plane_of_travel
     std::fs::write(&bin, presets.to_string()).unwrap();
     // The unshifted bed of the same values first: the shifted one must not be taken for it.
     let unshifted = BinSpec::load(&bin, "tiny-1x2").unwrap();
-    let first = prepared_bed(&unshifted, 7, &bed_dir(), |_| {}).unwrap();
+    let first = prepared_bed(&unshifted.bed, 7, &bed_dir(), |_| {}).unwrap();
     assert_eq!(
         first.sim.particles().len(),
         2 * source.sim.particles().len()
     );
     let spec = BinSpec::load(&bin, "tiny-1x2-offset").unwrap();
-    let tiled = prepared_bed(&spec, 7, &bed_dir(), |_| {}).unwrap();
+    let tiled = prepared_bed(&spec.bed, 7, &bed_dir(), |_| {}).unwrap();
     let (p, n) = (tiled.sim.particles(), source.sim.particles().len());
     // Two copies' worth: a whole one in the middle, two halves cut at the side walls, less
     // the grains whose centres lie within a radius of a side wall (2 × 12 mm of a 360 mm copy
@@ -728,6 +775,33 @@ fn a_bed_tiled_with_its_copies_shifted_keeps_a_whole_copy_on_the_plane_of_travel
             .iter()
             .zip(&p.radius)
             .all(|(x, r)| x.y.abs() < 0.36 + 0.1 * r)
+    );
+    // The bed file stores how it was tiled: another name with the same tiling finds this
+    // bed, and a preset whose tiling is edited under its old name gets a bed of its own.
+    let mut edited = presets.clone();
+    edited["presets"]["tiny-1x2-offset-again"] = wide.clone();
+    edited["presets"]["tiny-1x2"]["tiled_from"]["offset_y_fraction"] = 0.25.into();
+    std::fs::write(&bin, edited.to_string()).unwrap();
+    let again = BinSpec::load(&bin, "tiny-1x2-offset-again").unwrap();
+    let mut notes = Vec::new();
+    let found = prepared_bed(&again.bed, 7, &bed_dir(), |e| {
+        if let subsoil::observe::Event::Note(n) = e {
+            notes.push(n)
+        }
+    })
+    .unwrap();
+    assert!(
+        notes.iter().any(|n| n.contains("tiny-1x2-offset-7.bed")),
+        "{notes:?}"
+    );
+    assert_eq!(found.spec.name, "tiny-1x2-offset-again");
+    assert_eq!(found.sim.particles().position, p.position);
+    let moved = BinSpec::load(&bin, "tiny-1x2").unwrap();
+    let remade = prepared_bed(&moved.bed, 7, &bed_dir(), |_| {}).unwrap();
+    assert_eq!(remade.spec.tiling, moved.bed.tiling);
+    assert_ne!(
+        remade.sim.particles().position,
+        first.sim.particles().position
     );
     // A shift of a whole copy or more is refused.
     let mut bad = presets.clone();

@@ -4,7 +4,7 @@
 //! tagged in the plough layer, checkpointed and reused by every tool pass of that preset
 //! and seed.
 
-use super::spec::{BinSpec, Tiling};
+use super::spec::{BedSpec, Tiling};
 use crate::dem::checkpoint;
 use crate::dem::material::MaterialSet;
 use crate::dem::mesh::Vec3;
@@ -53,8 +53,8 @@ pub struct LayerReport {
 /// A prepared bed: the settled simulation plus what it is.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Bed {
-    /// Preset it was made for.
-    pub spec: BinSpec,
+    /// What it is and how it was made.
+    pub spec: BedSpec,
     /// Soil model used (radius overridden by the preset).
     pub model: SoilModel,
     /// Seed of the particle placement.
@@ -84,7 +84,11 @@ impl Bed {
                     .into(),
             });
         }
-        checkpoint::load_state(path)
+        let mut bed: Bed = checkpoint::load_state(path)?;
+        // The simulation holds the rolling model; beds saved before the spec stored it too
+        // read it from there.
+        bed.spec.rolling_model = bed.sim.config().rolling_model;
+        Ok(bed)
     }
 
     /// Saves the bed.
@@ -96,7 +100,7 @@ impl Bed {
 /// Loads the cached bed or prepares it; `observer` hears the settling's progress (simulated
 /// seconds) and any note (a bed made for other settings, a resumed preparation).
 pub fn prepared_bed(
-    spec: &BinSpec,
+    spec: &BedSpec,
     seed: u64,
     dir: &Path,
     mut observer: impl Observer<Event>,
@@ -107,7 +111,7 @@ pub fn prepared_bed(
 /// [`prepared_bed`] with the observer behind a reference: a tiled bed prepares its source
 /// through the same function.
 fn prepared_bed_with(
-    spec: &BinSpec,
+    spec: &BedSpec,
     seed: u64,
     dir: &Path,
     mut observer: &mut dyn FnMut(Event),
@@ -128,21 +132,16 @@ fn prepared_bed_with(
             let _ = std::os::unix::fs::symlink(name, &path);
         }
         let mut bed = Bed::load(&other)?;
-        bed.spec = spec.clone();
+        bed.spec.name = spec.name.clone();
         return Ok(bed);
     }
     if path.exists() {
         match Bed::load(&path) {
             // The soil file's contents count too: an edited material makes another bed.
-            Ok(mut bed)
-                if bed.spec.preset.same_bed(&spec.preset)
-                    && bed.sim.config().rolling_model == spec.rolling_model
-                    && bed.model == bed_model(spec)? =>
-            {
-                // The pass settings are not stored with a bed: the bin file's hold. A preset
-                // that only changes the pass may use another's bed (a link to its file):
-                // results then carry the preset asked for, not the bed's.
-                bed.spec = spec.clone();
+            Ok(mut bed) if bed.spec.same_bed(spec) && bed.model == bed_model(spec)? => {
+                // A preset that only changes the pass may use another's bed (a link to its
+                // file): results then carry the preset asked for, not the bed's.
+                bed.spec.name = spec.name.clone();
                 return Ok(bed);
             }
             Ok(_) => observer.observe(Event::Note(format!(
@@ -171,12 +170,7 @@ fn prepared_bed_with(
 /// A saved bed of seed `seed` in `dir` made under another preset name with `spec`'s bed
 /// values, rolling model and soil model, if there is one. Only beds whose stored preset has
 /// the same values are opened whole (a bed file is large).
-fn same_bed_elsewhere(spec: &BinSpec, seed: u64, dir: &Path) -> Result<Option<PathBuf>> {
-    // A tiled bed is more than its values (which source, how many copies, how shifted) and a
-    // bed file does not store how it was tiled: it is found under its own name only.
-    if spec.tiling.is_some() {
-        return Ok(None);
-    }
+fn same_bed_elsewhere(spec: &BedSpec, seed: u64, dir: &Path) -> Result<Option<PathBuf>> {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Ok(None);
     };
@@ -195,7 +189,7 @@ fn same_bed_elsewhere(spec: &BinSpec, seed: u64, dir: &Path) -> Result<Option<Pa
     /// A bed file's first field.
     #[derive(Deserialize)]
     struct Head {
-        spec: BinSpec,
+        spec: BedSpec,
     }
     let model = bed_model(spec)?;
     for c in candidates {
@@ -203,8 +197,7 @@ fn same_bed_elsewhere(spec: &BinSpec, seed: u64, dir: &Path) -> Result<Option<Pa
             .is_ok_and(|h| h.spec.preset.same_bed(&spec.preset));
         if same_values
             && let Ok(bed) = Bed::load(&c)
-            && bed.spec.preset.same_bed(&spec.preset)
-            && bed.sim.config().rolling_model == spec.rolling_model
+            && bed.spec.same_bed(spec)
             && bed.model == model
         {
             return Ok(Some(c));
@@ -224,7 +217,7 @@ struct PartialBed {
 }
 
 /// The soil model a bed of `spec` is made of: the preset's soil file at the preset's radius.
-fn bed_model(spec: &BinSpec) -> Result<SoilModel> {
+fn bed_model(spec: &BedSpec) -> Result<SoilModel> {
     let mut model = SoilModel::load(&spec.soil_model_path)?;
     for l in &mut model.layers {
         l.particle_radius_mm = spec.preset.particle_radius_mm;
@@ -241,7 +234,7 @@ fn bed_model(spec: &BinSpec) -> Result<SoilModel> {
 /// presses it until its bulk density reaches the target, and is removed. Compacting the
 /// upper layers also loads the lower ones, which is what a real soil profile sees.
 pub fn prepare_bed(
-    spec: &BinSpec,
+    spec: &BedSpec,
     seed: u64,
     checkpoint: Option<&Path>,
     mut observer: impl Observer<Event>,
@@ -448,7 +441,7 @@ fn mark_columns(sim: &mut Simulation, spacing: f64, r: f64) {
 /// seams can be kept off the tool's path.
 pub fn tile_bed(
     source: &Bed,
-    spec: &BinSpec,
+    spec: &BedSpec,
     tiling: &Tiling,
     observer: &mut dyn Observer<Event>,
 ) -> Result<Bed> {
@@ -753,7 +746,10 @@ mod tests {
     #[test]
     fn a_preparation_resumed_from_its_checkpoint_gives_the_same_bed() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let mut spec = BinSpec::load(&root.join("calibration/soil_bin.json"), "tiny").unwrap();
+        let mut spec =
+            super::super::spec::BinSpec::load(&root.join("calibration/soil_bin.json"), "tiny")
+                .unwrap()
+                .bed;
         // A quarter of the tiny bin (about 500 particles): resuming does not depend on the size,
         // and the whole tiny bed is built by the integration tests already.
         spec.preset.length_mm = 200.0;

@@ -4,6 +4,7 @@
 //! any of them ran — CSS at 5 km/h on a preset's bed, say — is not run again by another.
 
 use super::bed::Bed;
+use super::spec::PassSettings;
 use super::tool_pass::{
     ForceSample, PassEvent, PassKey, TillOutcome, TillResult, pass_inputs, run_tool_pass,
 };
@@ -44,6 +45,8 @@ impl StoredPass {
 pub struct PassRun<'a> {
     /// The bed.
     pub bed: &'a Bed,
+    /// How the pass runs on it (part of the key).
+    pub pass: &'a PassSettings,
     /// The tool's name (its result reports it; part of the key).
     pub design_name: &'a str,
     /// The tool, placed as it is pulled (a sideways shift included).
@@ -71,6 +74,7 @@ impl Experiment for PassRun<'_> {
     fn key(&self) -> Result<PassKey> {
         Ok(pass_inputs(
             self.bed,
+            self.pass,
             self.design_name,
             self.mesh,
             self.working_depth_m,
@@ -82,6 +86,7 @@ impl Experiment for PassRun<'_> {
         let mut observer = self.observer.borrow_mut();
         let outcome = run_tool_pass(
             self.bed,
+            self.pass,
             self.design_name,
             self.mesh,
             self.parts,

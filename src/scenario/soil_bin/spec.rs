@@ -63,8 +63,9 @@ pub struct BinFile {
 }
 
 /// A preset as the file writes it: the bed's values and, apart from them, how a tool pass
-/// runs on the bed (kept out of [`BinPreset`], which every saved bed carries: a pass setting
-/// must neither invalidate a bed nor change its file format).
+/// runs on the bed and how a comparison replicates it (kept out of [`BinPreset`], which every
+/// saved bed carries: a pass setting must not invalidate a bed). [`BinSpec::load`] sorts the
+/// entry into [`BedSpec`], [`PassSettings`] and [`ComparisonPlan`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PresetEntry {
     /// The bed's values (unknown fields refused there).
@@ -80,8 +81,8 @@ pub struct PresetEntry {
     pub pass_time_step_fraction: Option<f64>,
     /// How rolling friction is applied in the bed and its passes: `own_spin` (the explicit
     /// torque) when absent, `own_spin_implicit` as dry friction, which holds a grain at any
-    /// step (`docs/physics.md#rolling-friction`). A bed value, but kept out of [`BinPreset`]:
-    /// the bed's simulation stores it, and the bed file's format stays.
+    /// step (`docs/physics.md#rolling-friction`). A bed value ([`BedSpec::rolling_model`]),
+    /// written beside [`BinPreset`]'s so that presets without it keep their values.
     #[serde(default, skip_serializing_if = "RollingModel::is_default")]
     pub rolling_model: RollingModel,
     /// Rolling model of a tool pass when it differs from the bed's `rolling_model` (a pass
@@ -176,17 +177,27 @@ impl Default for UntilSteady {
     }
 }
 
-/// A resolved [`TiledFrom`]: the source preset loaded.
-#[derive(Debug, Clone)]
+/// A resolved [`TiledFrom`], stored with the bed it made: what the copies were made of, how
+/// many and how shifted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Tiling {
-    /// The source preset.
-    pub source: Box<BinSpec>,
+    /// The source preset's bed.
+    pub source: Box<BedSpec>,
     /// Copies along travel.
     pub nx: u32,
     /// Copies across.
     pub ny: u32,
     /// Shift of the copies across, a fraction of a copy's width ([`TiledFrom`]).
     pub offset_y_fraction: f64,
+}
+
+impl Tiling {
+    /// Whether `self` and `other` tile the same bed the same way.
+    pub fn same_bed(&self, other: &Tiling) -> bool {
+        self.source.same_bed(&other.source)
+            && (self.nx, self.ny, self.offset_y_fraction)
+                == (other.nx, other.ny, other.offset_y_fraction)
+    }
 }
 
 /// A frozen far field for a tool pass (`docs/physics.md#sleeping-particles`): at the pass's
@@ -258,49 +269,97 @@ impl<'de> Deserialize<'de> for PresetEntry {
     }
 }
 
-/// A preset resolved to SI units, with the soil model path made absolute.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct BinSpec {
-    /// Preset name.
+/// What a bed is and how it was made: stored with the bed, so that a bed file says what it
+/// is and a bed is reused only for the values that made it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BedSpec {
+    /// The preset the bed was made for (a bed loaded for another preset of the same values is
+    /// labelled with the asking preset's name).
     pub name: String,
     /// The file values.
     pub preset: BinPreset,
     /// Soil model path.
     pub soil_model_path: PathBuf,
-    /// Sleeping particles during a tool pass (not stored with a bed; see [`PresetEntry`]).
-    #[serde(skip)]
-    pub sleep: Option<SleepSettings>,
-    /// A tool pass's own time-step fraction (not stored with a bed; see [`PresetEntry`]).
-    #[serde(skip)]
-    pub pass_time_step_fraction: Option<f64>,
-    /// A tool pass's own rolling model (not stored with a bed; see [`PresetEntry`]).
-    #[serde(skip)]
-    pub pass_rolling_model: Option<RollingModel>,
-    /// The bed's rolling model (not stored with the preset values: the bed's simulation
-    /// holds it; see [`PresetEntry`]).
-    #[serde(skip)]
+    /// The bed's rolling model (its simulation holds it too: [`super::bed::Bed::load`] takes
+    /// it from there, for beds saved before the spec stored it).
     pub rolling_model: RollingModel,
-    /// A tool pass's frozen far field (not stored with a bed; see [`PresetEntry`]).
-    #[serde(skip)]
-    pub active_window: Option<ActiveWindow>,
-    /// A comparison's replicate beds (not stored with a bed; see [`PresetEntry`]).
-    #[serde(skip)]
-    pub bed_seeds: Option<Vec<u64>>,
-    /// When a pass may end before its travel limit (not stored with a bed; see
-    /// [`PresetEntry`]).
-    #[serde(skip)]
-    pub until_steady: Option<UntilSteady>,
-    /// Passes on half the bin against a symmetry wall (not stored with a bed; see
-    /// [`PresetEntry`]).
-    #[serde(skip)]
-    pub symmetry_plane: bool,
-    /// The symmetry wall's contact (not stored with a bed; see [`PresetEntry`]).
-    #[serde(skip)]
-    pub symmetry_wall: Option<SymmetryWall>,
-    /// How the bed is made when it repeats another preset's (not stored with a bed: the
-    /// bed's own values say what it is; see [`PresetEntry`]).
-    #[serde(skip)]
+    /// How the bed repeats another preset's; `None`: prepared layer by layer.
     pub tiling: Option<Tiling>,
+}
+
+// By hand: bed files of checkpoint format 5 and older stored only the first three fields
+// (a positional format: a reader must know which fields the file has).
+impl<'de> Deserialize<'de> for BedSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        struct Format5 {
+            name: String,
+            preset: BinPreset,
+            soil_model_path: PathBuf,
+        }
+        #[derive(Deserialize)]
+        struct Format6 {
+            name: String,
+            preset: BinPreset,
+            soil_model_path: PathBuf,
+            rolling_model: RollingModel,
+            tiling: Option<Tiling>,
+        }
+        if crate::dem::checkpoint::reading_version() <= 5 {
+            let f = Format5::deserialize(d)?;
+            return Ok(BedSpec {
+                name: f.name,
+                preset: f.preset,
+                soil_model_path: f.soil_model_path,
+                rolling_model: RollingModel::default(),
+                tiling: None,
+            });
+        }
+        let f = Format6::deserialize(d)?;
+        Ok(BedSpec {
+            name: f.name,
+            preset: f.preset,
+            soil_model_path: f.soil_model_path,
+            rolling_model: f.rolling_model,
+            tiling: f.tiling,
+        })
+    }
+}
+
+/// How a tool is pulled through a bed: none of it changes the bed.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PassSettings {
+    /// Sleeping particles ([`PresetEntry::sleep`]).
+    pub sleep: Option<SleepSettings>,
+    /// The pass's own time-step fraction, when it differs from the bed's.
+    pub time_step_fraction: Option<f64>,
+    /// The pass's own rolling model, when it differs from the bed's.
+    pub rolling_model: Option<RollingModel>,
+    /// A frozen far field.
+    pub active_window: Option<ActiveWindow>,
+    /// When the pass may end before its travel limit.
+    pub until_steady: Option<UntilSteady>,
+    /// Half the bin against a symmetry wall of this kind on the plane of travel; absent: the
+    /// whole bin.
+    pub symmetry: Option<SymmetryWall>,
+}
+
+/// How a comparison uses the preset's beds.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ComparisonPlan {
+    /// The replicate beds' seeds; absent: one bed, seed 1 (or the command line's).
+    pub bed_seeds: Option<Vec<u64>>,
+}
+
+/// A preset resolved: its bed, its passes and its comparison plan, each a type of its own.
+#[derive(Debug, Clone)]
+pub struct BinSpec {
+    /// The bed (what a bed file stores).
+    pub bed: BedSpec,
+    /// How passes run on it.
+    pub pass: PassSettings,
+    /// How a comparison replicates it.
+    pub plan: ComparisonPlan,
 }
 
 impl BinPreset {
@@ -383,27 +442,65 @@ impl BinSpec {
                 format!("is {f}; must lie in (0, 0.4] of the Rayleigh step"),
             ));
         }
-        let spec = BinSpec {
+        let mut bed = BedSpec {
             name: name.into(),
             soil_model_path: root.join(&preset.soil_model),
             preset,
-            sleep,
-            pass_time_step_fraction,
-            pass_rolling_model,
             rolling_model,
-            active_window,
-            bed_seeds,
-            until_steady,
-            symmetry_plane,
-            symmetry_wall,
             tiling: None,
         };
-        spec.validate(&path.display().to_string())?;
-        let tiling = match tiled_from {
-            Some(t) => Some(spec.resolve_tiling(path, root, &t)?),
-            None => None,
-        };
-        Ok(BinSpec { tiling, ..spec })
+        bed.validate(&path.display().to_string())?;
+        if let Some(t) = tiled_from {
+            bed.tiling = Some(bed.resolve_tiling(path, root, &t)?);
+        }
+        Ok(BinSpec {
+            bed,
+            pass: PassSettings {
+                sleep,
+                time_step_fraction: pass_time_step_fraction,
+                rolling_model: pass_rolling_model,
+                active_window,
+                until_steady,
+                symmetry: symmetry_plane.then(|| symmetry_wall.unwrap_or_default()),
+            },
+            plan: ComparisonPlan { bed_seeds },
+        })
+    }
+
+    /// The preset's name.
+    pub fn name(&self) -> &str {
+        &self.bed.name
+    }
+
+    /// The same preset with another soil model (a calibrated material file): the preset's name
+    /// becomes `<preset>+<file stem>`, so its bed and results are kept apart from the preset's own.
+    pub fn with_soil_model(mut self, path: &Path) -> Result<Self> {
+        // Loading it here makes a missing or malformed file an error now, not after a bed.
+        crate::soil::SoilModel::load(path)?;
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "soil".into());
+        let bed = &mut self.bed;
+        bed.name = format!("{}+{stem}", bed.name);
+        bed.preset.soil_model = path.display().to_string();
+        bed.soil_model_path = path.to_path_buf();
+        Ok(self)
+    }
+}
+
+impl BedSpec {
+    /// Whether a bed made with `self` is the bed `other` would make: every value but the
+    /// preset's name and note, and the soil file's path (its contents are compared where a
+    /// bed is reused: a copy of the file elsewhere makes the same bed).
+    pub fn same_bed(&self, other: &BedSpec) -> bool {
+        self.preset.same_bed(&other.preset)
+            && self.rolling_model == other.rolling_model
+            && match (&self.tiling, &other.tiling) {
+                (None, None) => true,
+                (Some(a), Some(b)) => a.same_bed(b),
+                _ => false,
+            }
     }
 
     /// Loads the source preset of a tiled bed and checks that the copies make this bin.
@@ -428,7 +525,7 @@ impl BinSpec {
                 "names the preset itself",
             ));
         }
-        let source = BinSpec::load(&bin, &t.preset)?;
+        let source = BinSpec::load(&bin, &t.preset)?.bed;
         if source.tiling.is_some() {
             return Err(Error::field(
                 &file,
@@ -489,21 +586,6 @@ impl BinSpec {
             ny: t.ny,
             offset_y_fraction: offset,
         })
-    }
-
-    /// The same preset with another soil model (a calibrated material file): the preset's name
-    /// becomes `<preset>+<file stem>`, so its bed and results are kept apart from the preset's own.
-    pub fn with_soil_model(mut self, path: &Path) -> Result<Self> {
-        // Loading it here makes a missing or malformed file an error now, not after a bed.
-        crate::soil::SoilModel::load(path)?;
-        let stem = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "soil".into());
-        self.name = format!("{}+{stem}", self.name);
-        self.preset.soil_model = path.display().to_string();
-        self.soil_model_path = path.to_path_buf();
-        Ok(self)
     }
 
     fn validate(&self, file: &str) -> Result<()> {
@@ -635,8 +717,8 @@ mod tests {
             for name in parsed.presets.keys() {
                 let spec = BinSpec::load(&root.join(file), name)
                     .unwrap_or_else(|e| panic!("{file} preset {name}: {e}"));
-                assert_eq!(&spec.name, name);
-                assert!(spec.soil_model_path.exists(), "{file} preset {name}");
+                assert_eq!(spec.name(), name);
+                assert!(spec.bed.soil_model_path.exists(), "{file} preset {name}");
             }
         }
     }
@@ -644,14 +726,14 @@ mod tests {
     #[test]
     fn sleep_is_a_pass_setting_beside_the_bed_values() {
         let plain = load(&file_with("")).unwrap();
-        assert_eq!(plain.sleep, None);
+        assert_eq!(plain.pass.sleep, None);
         let sleepy = load(&file_with(
             r#""sleep": { "speed_fraction": 0.02, "force_fraction": 0.1, "wake_force_fraction": 0.3, "calm_steps": 100 },"#,
         ))
         .unwrap();
-        assert_eq!(sleepy.sleep.map(|s| s.calm_steps), Some(100));
+        assert_eq!(sleepy.pass.sleep.map(|s| s.calm_steps), Some(100));
         // The bed's values are the same: a bed made without sleep serves a pass with it.
-        assert_eq!(sleepy.preset, plain.preset);
+        assert_eq!(sleepy.bed.preset, plain.bed.preset);
         // A misspelt field is still refused, and so are thresholds that could never wake.
         let typo = load(&file_with(r#""lenght_mm": 5.0,"#)).unwrap_err();
         assert!(typo.to_string().contains("lenght_mm"), "{typo}");
@@ -665,17 +747,17 @@ mod tests {
     #[test]
     fn the_rolling_models_sit_beside_the_bed_values() {
         let plain = load(&file_with("")).unwrap();
-        assert_eq!(plain.rolling_model, RollingModel::OwnSpin);
-        assert_eq!(plain.pass_rolling_model, None);
+        assert_eq!(plain.bed.rolling_model, RollingModel::OwnSpin);
+        assert_eq!(plain.pass.rolling_model, None);
         let dry = load(&file_with(
             r#""rolling_model": "own_spin_implicit", "pass_rolling_model": "own_spin","#,
         ))
         .unwrap();
-        assert_eq!(dry.rolling_model, RollingModel::OwnSpinImplicit);
-        assert_eq!(dry.pass_rolling_model, Some(RollingModel::OwnSpin));
+        assert_eq!(dry.bed.rolling_model, RollingModel::OwnSpinImplicit);
+        assert_eq!(dry.pass.rolling_model, Some(RollingModel::OwnSpin));
         // The stored preset values (and so a bed file's format) do not change; the bed's
         // simulation carries its model, which `prepared_bed` compares.
-        assert_eq!(dry.preset, plain.preset);
+        assert_eq!(dry.bed.preset, plain.bed.preset);
         let bad = load(&file_with(r#""rolling_model": "sticky","#)).unwrap_err();
         assert!(bad.to_string().contains("rolling_model"), "{bad}");
     }
@@ -683,10 +765,10 @@ mod tests {
     #[test]
     fn replicate_bed_seeds_are_a_comparison_setting_checked_on_load() {
         let plain = load(&file_with("")).unwrap();
-        assert_eq!(plain.bed_seeds, None);
+        assert_eq!(plain.plan.bed_seeds, None);
         let two = load(&file_with(r#""bed_seeds": [1, 2],"#)).unwrap();
-        assert_eq!(two.bed_seeds, Some(vec![1, 2]));
-        assert_eq!(two.preset, plain.preset);
+        assert_eq!(two.plan.bed_seeds, Some(vec![1, 2]));
+        assert_eq!(two.bed.preset, plain.bed.preset);
         for bad in [r#""bed_seeds": [],"#, r#""bed_seeds": [3, 3],"#] {
             let e = load(&file_with(bad)).unwrap_err();
             assert!(e.to_string().contains("bed_seeds"), "{bad}: {e}");
@@ -700,9 +782,12 @@ mod tests {
             r#""pass_time_step_fraction": 0.05, "active_window": { "ahead_mm": 300.0 },"#,
         ))
         .unwrap();
-        assert_eq!(both.pass_time_step_fraction, Some(0.05));
-        assert_eq!(both.active_window, Some(ActiveWindow { ahead_mm: 300.0 }));
-        assert_eq!(both.preset, plain.preset);
+        assert_eq!(both.pass.time_step_fraction, Some(0.05));
+        assert_eq!(
+            both.pass.active_window,
+            Some(ActiveWindow { ahead_mm: 300.0 })
+        );
+        assert_eq!(both.bed.preset, plain.bed.preset);
         for (extra, field) in [
             (
                 r#""pass_time_step_fraction": 0.9,"#,
@@ -715,11 +800,43 @@ mod tests {
             assert!(e.contains(field), "{field}: {e}");
         }
         // A bed made under another note is the same bed.
-        let mut renamed = plain.preset.clone();
+        let mut renamed = plain.bed.preset.clone();
         renamed.note = "another note".into();
-        assert!(renamed.same_bed(&plain.preset));
+        assert!(renamed.same_bed(&plain.bed.preset));
         renamed.length_mm += 1.0;
-        assert!(!renamed.same_bed(&plain.preset));
+        assert!(!renamed.same_bed(&plain.bed.preset));
+    }
+
+    #[test]
+    fn a_bed_spec_reads_back_with_its_tiling_and_from_files_before_it_was_stored() {
+        use crate::dem::checkpoint;
+        let dir = std::env::temp_dir().join(format!("subsoil-bedspec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let two = r#"{ "preset": "half", "nx": 2, "ny": 1, "offset_y_fraction": 0.25 }"#;
+        let mut tiled = load(&tiled_file(200.0, two)).unwrap().bed;
+        tiled.rolling_model = RollingModel::OwnSpinImplicit;
+        let path = dir.join("now.state");
+        checkpoint::save_state(&tiled, &path).unwrap();
+        let back: BedSpec = checkpoint::load_state(&path).unwrap();
+        assert_eq!(back, tiled);
+        assert!(back.same_bed(&tiled));
+        // Format 5 stored the name, the values and the soil path only.
+        #[derive(Serialize)]
+        struct Format5<'a> {
+            name: &'a str,
+            preset: &'a BinPreset,
+            soil_model_path: &'a Path,
+        }
+        let old = dir.join("v5.state");
+        let written = Format5 {
+            name: &tiled.name,
+            preset: &tiled.preset,
+            soil_model_path: &tiled.soil_model_path,
+        };
+        checkpoint::save_state_as(&written, &old, 5).unwrap();
+        let read: BedSpec = checkpoint::load_state(&old).unwrap();
+        assert_eq!((read.preset, read.tiling), (tiled.preset, None));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// The bin file with `tiny` tiled from `half`, tiny's values at `length_mm` (the tiling
@@ -740,11 +857,17 @@ mod tests {
     fn a_tiled_bed_names_a_source_whose_copies_make_the_bin() {
         let two = r#"{ "preset": "half", "nx": 2, "ny": 1 }"#;
         let spec = load(&tiled_file(200.0, two)).unwrap();
-        let t = spec.tiling.as_ref().expect("tiled");
+        let t = spec.bed.tiling.as_ref().expect("tiled");
         assert_eq!((t.source.name.as_str(), t.nx, t.ny), ("half", 2, 1));
         assert_eq!(t.source.preset.length_mm, 200.0);
-        // Not stored with the bed: its values say what it is.
-        assert_eq!(spec.preset, load(&file_with("")).unwrap().preset);
+        // The same values untiled are another bed: the tiling is stored with the bed.
+        let untiled = load(&file_with("")).unwrap();
+        assert_eq!(spec.bed.preset, untiled.bed.preset);
+        assert!(!spec.bed.same_bed(&untiled.bed));
+        assert!(spec.bed.same_bed(&spec.bed.clone()));
+        let mut shifted = spec.bed.clone();
+        shifted.tiling.as_mut().unwrap().offset_y_fraction = 0.5;
+        assert!(!shifted.same_bed(&spec.bed));
         for (length, tiled, says) in [
             (250.0, two, "length_mm"),
             (200.0, r#"{ "preset": "half", "nx": 1, "ny": 1 }"#, "nx"),

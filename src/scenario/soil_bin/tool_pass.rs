@@ -4,7 +4,7 @@
 
 use super::bed::{Bed, MARKER_BIT, layer_of};
 use super::disturbance::{DisturbanceConfig, DisturbanceReport, disturbance_metrics};
-use super::spec::BinPreset;
+use super::spec::{BinPreset, PassSettings};
 use super::steady_rule::{Steadiness, SteadyRule};
 use super::steady_window::{SteadyWindow, SteadyWindowOptions, steady_window, window_over};
 use super::symmetry;
@@ -211,6 +211,7 @@ impl std::fmt::Display for PassKey {
 /// an edited design or preset or a rebuilt bed runs again.
 pub fn pass_inputs(
     bed: &Bed,
+    pass: &PassSettings,
     design_name: &str,
     mesh: &TriMesh,
     working_depth_m: f64,
@@ -224,7 +225,6 @@ pub fn pass_inputs(
         soil_model: String::new(),
         ..bed.spec.preset.clone()
     };
-    let pass = &bed.spec;
     // serde_json writes maps sorted by key and floats exactly: the text is canonical.
     let content = serde_json::json!({
         "config": bed.sim.config(),
@@ -232,18 +232,18 @@ pub fn pass_inputs(
         "preset": preset,
         "sleep": pass.sleep,
         "active_window": pass.active_window,
-        "pass_time_step_fraction": pass.pass_time_step_fraction,
-        "rolling_model": pass.pass_rolling_model.unwrap_or(bed.sim.config().rolling_model),
+        "pass_time_step_fraction": pass.time_step_fraction,
+        "rolling_model": pass.rolling_model.unwrap_or(bed.sim.config().rolling_model),
     });
     let mut content = content;
     // Added only when set, so that every pass run to its travel limit keeps its key.
     if let Some(u) = pass.until_steady {
         content["until_steady"] = serde_json::json!(u);
     }
-    if pass.symmetry_plane {
+    if let Some(wall) = pass.symmetry {
         content["symmetry_plane"] = serde_json::json!({
             "half_bed": "pressed onto the plane",
-            "wall": pass.symmetry_wall.unwrap_or_default(),
+            "wall": wall,
         });
     }
     h.bytes(content.to_string().as_bytes());
@@ -281,13 +281,14 @@ pub struct PassIdentity {
 /// The [`PassIdentity`] of a pass of `mesh` on `bed`.
 pub fn pass_identity(
     bed: &Bed,
+    pass: &PassSettings,
     design_name: &str,
     mesh: &TriMesh,
     working_depth_m: f64,
     speed_kmh: f64,
 ) -> PassIdentity {
     PassIdentity {
-        key: pass_inputs(bed, design_name, mesh, working_depth_m, speed_kmh),
+        key: pass_inputs(bed, pass, design_name, mesh, working_depth_m, speed_kmh),
         preset: bed.spec.name.clone(),
     }
 }
@@ -476,6 +477,7 @@ pub fn awake_by_distance(sim: &Simulation, tool: usize, edges_m: &[f64]) -> Vec<
 #[allow(clippy::too_many_arguments)]
 pub fn run_tool_pass(
     bed: &Bed,
+    pass: &PassSettings,
     design_name: &str,
     mesh: &TriMesh,
     parts: &[ToolPart],
@@ -495,7 +497,7 @@ pub fn run_tool_pass(
         });
     }
     let k = kinematics(bed, mesh, working_depth_m, speed_kmh)?;
-    let inputs = pass_inputs(bed, design_name, mesh, working_depth_m, speed_kmh);
+    let inputs = pass_inputs(bed, pass, design_name, mesh, working_depth_m, speed_kmh);
     let case = format!(
         "{design_name}|{speed_kmh}|{}|{}|{}|{inputs}",
         bed.spec.name,
@@ -505,7 +507,7 @@ pub fn run_tool_pass(
     let started = std::time::Instant::now();
     let mut warnings = Vec::new();
     // On a symmetry plane the pass runs with the tool's +y half (the key is the whole tool's).
-    let half = if bed.spec.symmetry_plane {
+    let half = if pass.symmetry.is_some() {
         Some(symmetry::half_tool(design_name, mesh, parts)?)
     } else {
         None
@@ -514,11 +516,20 @@ pub fn run_tool_pass(
         Some((m, p)) => (m, p.as_slice()),
         None => (mesh, parts),
     };
-    let (mut state, start) =
-        start_or_resume(bed, design_name, mesh, &k, case, resume, &mut warnings)?;
+    let (mut state, start) = start_or_resume(
+        bed,
+        pass,
+        design_name,
+        mesh,
+        &k,
+        case,
+        resume,
+        &mut warnings,
+    )?;
     let wall_before = state.wall_before_s;
     let ended_by = advance(
         bed,
+        pass,
         &k,
         parts,
         &mut state,
@@ -533,9 +544,9 @@ pub fn run_tool_pass(
     let sim = state.sim;
     let before = match start {
         Some(p) => p,
-        None => start_positions(bed)?,
+        None => start_positions(bed, pass)?,
     };
-    let (disturbance, dcfg) = measure_disturbance(bed, &k, &sim, &before, working_depth_m)?;
+    let (disturbance, dcfg) = measure_disturbance(bed, pass, &k, &sim, &before, working_depth_m)?;
     let m = &disturbance.mean;
     let cloud_steps = state.cloud_steps.max(1) as f64;
     let force_cloud: Vec<Vec3> = state.cloud.iter().map(|f| f / cloud_steps).collect();
@@ -599,23 +610,18 @@ impl Kinematics {
 
 /// The soil a pass starts from: the bed, or on a symmetry plane its half
 /// ([`symmetry::half_bed`]).
-fn start_soil(bed: &Bed) -> Result<Simulation> {
-    if bed.spec.symmetry_plane {
-        symmetry::half_bed(
-            bed,
-            bed.spec.symmetry_wall.unwrap_or_default(),
-            &mut |_: Event| {},
-        )
-    } else {
-        Ok(bed.sim.clone())
+fn start_soil(bed: &Bed, pass: &PassSettings) -> Result<Simulation> {
+    match pass.symmetry {
+        Some(wall) => symmetry::half_bed(bed, wall, &mut |_: Event| {}),
+        None => Ok(bed.sim.clone()),
     }
 }
 
 /// Where the pass's soil starts, for the disturbance of a resumed pass (on a symmetry plane
 /// the half bed is made again: it comes out the same, bit for bit).
-fn start_positions(bed: &Bed) -> Result<Vec<Vec3>> {
-    Ok(if bed.spec.symmetry_plane {
-        start_soil(bed)?.particles().position.clone()
+fn start_positions(bed: &Bed, pass: &PassSettings) -> Result<Vec<Vec3>> {
+    Ok(if pass.symmetry.is_some() {
+        start_soil(bed, pass)?.particles().position.clone()
     } else {
         bed.sim.particles().position.clone()
     })
@@ -624,8 +630,10 @@ fn start_positions(bed: &Bed) -> Result<Vec<Vec3>> {
 /// The pass's checkpoint if it is this case's, else a fresh pass: the bed (or its half) with
 /// the tool outside its entry wall and the pass's own step, rolling model and sleep settings;
 /// and for a fresh pass where its soil starts.
+#[allow(clippy::too_many_arguments)]
 fn start_or_resume(
     bed: &Bed,
+    pass: &PassSettings,
     design_name: &str,
     mesh: &TriMesh,
     k: &Kinematics,
@@ -641,7 +649,7 @@ fn start_or_resume(
         Some(Err(e)) => warnings.push(format!("{e}; starting the pass again")),
         _ => {}
     }
-    let mut sim = start_soil(bed)?;
+    let mut sim = start_soil(bed, pass)?;
     let start = sim.particles().position.clone();
     // A prescribed tool can drive soil against soil harder than gravity ever does; the guard
     // is there to catch blow-ups, not jams.
@@ -657,15 +665,15 @@ fn start_or_resume(
         Motion::ConstantVelocity(Vec3::new(k.speed, 0.0, 0.0)),
         tip,
     ));
-    if let Some(f) = bed.spec.pass_time_step_fraction {
+    if let Some(f) = pass.time_step_fraction {
         // The bed's own step scaled: both are fractions of the same Rayleigh step.
         let dt = bed.sim.config().time_step * f / bed.spec.preset.time_step_fraction;
         sim.set_time_step(dt)?;
     }
-    if let Some(m) = bed.spec.pass_rolling_model {
+    if let Some(m) = pass.rolling_model {
         sim.set_rolling_model(m);
     }
-    sim.set_sleep(bed.spec.sleep)?;
+    sim.set_sleep(pass.sleep)?;
     let state = PassState {
         case,
         sim,
@@ -682,8 +690,10 @@ fn start_or_resume(
 /// the soil passed is long enough to measure disturbance on. Checkpoints every checkpoint
 /// interval (`stamp` sets the wall time into the state first). A resumed pass stops where
 /// an uninterrupted one would: the decision reads only the records.
+#[allow(clippy::too_many_arguments)]
 fn advance(
     bed: &Bed,
+    pass: &PassSettings,
     k: &Kinematics,
     parts: &[ToolPart],
     state: &mut PassState,
@@ -704,7 +714,7 @@ fn advance(
     // from the records alone, the same for a resumed pass.
     let node = |s: &ForceSample| (k.times.travel(s) / rule.grid_m).floor();
     while state.samples.len() < total_samples {
-        let sample = record(bed, k, parts, state, tool_index, steps_per_sample)?;
+        let sample = record(pass, k, parts, state, tool_index, steps_per_sample)?;
         state.samples.push(sample);
         observer.observe(PassEvent::Sample {
             sim: &state.sim,
@@ -715,7 +725,7 @@ fn advance(
             1 => true,
             n => node(&state.samples[n - 1]) > node(&state.samples[n - 2]),
         };
-        if let Some(u) = bed.spec.until_steady
+        if let Some(u) = pass.until_steady
             && crossed
             && steady_enough(k, &rule, u.se_fraction, &state.samples)?
             && disturbance_range(bed, k, sample.tool_x_m).is_ok()
@@ -761,7 +771,7 @@ fn kinematic_records(times: &PassTimes, samples: &[ForceSample]) -> (Vec<f64>, V
 
 /// One force record: the mean over `steps` steps of the tool's force, torque and part forces.
 fn record(
-    bed: &Bed,
+    pass: &PassSettings,
     k: &Kinematics,
     parts: &[ToolPart],
     state: &mut PassState,
@@ -776,7 +786,7 @@ fn record(
     let t0 = state.sim.time();
     let mid = k.cloud_time();
     let in_cloud = t0 <= mid && mid < t0 + steps as f64 * dt;
-    if let Some(w) = &bed.spec.active_window {
+    if let Some(w) = &pass.active_window {
         // The window around the tool as it is now; it moves k.speed · save interval per
         // record, far less than any useful margin ahead.
         let front = state.sim.meshes()[tool_index].torque_reference.x;
@@ -809,7 +819,7 @@ fn record(
     }
     let n = steps as f64;
     let m = &state.sim.meshes()[tool_index];
-    if bed.spec.symmetry_plane {
+    if pass.symmetry.is_some() {
         f = symmetry::whole_force(f);
         tq = symmetry::whole_torque(tq);
         part_f = part_f.map(symmetry::whole_force);
@@ -927,6 +937,7 @@ fn steadiness_of(times: &PassTimes, samples: &[ForceSample]) -> Result<Steadines
 /// Disturbance on slabs the tool has fully passed, clear of the entry.
 fn measure_disturbance(
     bed: &Bed,
+    pass: &PassSettings,
     k: &Kinematics,
     sim: &Simulation,
     before: &[Vec3],
@@ -961,7 +972,7 @@ fn measure_disturbance(
         .map(|&t| layer_of(t).min(2))
         .collect();
     let p = sim.particles();
-    let report = if bed.spec.symmetry_plane {
+    let report = if pass.symmetry.is_some() {
         // The half and its mirror image: the whole bin's cross-section.
         let (b, _) = symmetry::mirrored(before, &layers);
         let (a, layers) = symmetry::mirrored(&p.position, &layers);

@@ -5,7 +5,7 @@
 use super::evaluate::{Case, Evaluator};
 use super::{DesignSearch, SearchEvent, SearchObserver, SearchPaths};
 use crate::error::{Error, Result};
-use crate::experiment::{PendingCase, ResultCache, SlurmExecutor, write_json_atomic};
+use crate::experiment::{ResultCache, SlurmExecutor};
 use crate::scenario::soil_bin::bed::prepared_bed;
 use crate::scenario::soil_bin::spec::BinSpec;
 use serde::{Deserialize, Serialize};
@@ -54,10 +54,9 @@ pub(super) fn fill(
     evaluator: &Evaluator<'_>,
     cases: &[&Case],
 ) -> Result<()> {
-    let work = slurm.work_dir(&paths.out);
-    let mut pending: Vec<PendingCase> = Vec::new();
+    let mut pending = Vec::new();
     for case in cases {
-        if evaluator.is_finished(case) || pending.iter().any(|p| p.id == case.key) {
+        if evaluator.is_finished(case) {
             continue;
         }
         let point = match &case.x {
@@ -69,34 +68,24 @@ pub(super) fn fill(
                 name: case.label.clone(),
             },
         };
-        let path = work.join("cases").join(format!("{}.json", case.key));
-        write_json_atomic(
-            &path,
-            &SearchCase {
-                format: SEARCH_CASE_FORMAT.into(),
-                search_file: abs(Path::new(&search.source)),
-                preset: search.file.preset.clone(),
-                soil: search.file.soil.as_deref().map(abs),
-                beds: abs(&paths.beds),
-                out: abs(&paths.out),
-                passes: paths.passes.as_deref().map(abs),
-                point,
-                label: case.label.clone(),
-            },
-        )?;
-        pending.push(PendingCase {
-            id: case.key.clone(),
-            path,
-        });
-    }
-    if pending.is_empty() {
-        return Ok(());
+        let file = SearchCase {
+            format: SEARCH_CASE_FORMAT.into(),
+            search_file: abs(Path::new(&search.source)),
+            preset: search.file.preset.clone(),
+            soil: search.file.soil.as_deref().map(abs),
+            beds: abs(&paths.beds),
+            out: abs(&paths.out),
+            passes: paths.passes.as_deref().map(abs),
+            point,
+            label: case.label.clone(),
+        };
+        pending.push((case.key.clone(), file));
     }
     let by_id = |id: &str| cases.iter().find(|c| c.key == id);
-    slurm.run(
-        &work,
-        &pending,
-        &|p| by_id(&p.id).is_some_and(|c| evaluator.is_finished(c)),
+    slurm.fill(
+        &slurm.work_dir(&paths.out),
+        pending,
+        &|id| by_id(id).is_some_and(|c| evaluator.is_finished(c)),
         &|_| {},
     )
 }
@@ -116,12 +105,12 @@ pub fn run_search_case(path: &Path) -> Result<()> {
     if let Some(soil) = &f.soil {
         spec = spec.with_soil_model(soil)?;
     }
-    let bed = prepared_bed(&spec, f.bed_seed, &c.beds, |_| {})?;
+    let bed = prepared_bed(&spec.bed, f.bed_seed, &c.beds, |_| {})?;
     let passes = c
         .passes
         .as_ref()
         .map_or_else(ResultCache::disabled, ResultCache::in_dir);
-    let evaluator = Evaluator::new(&search, &bed, &c.out, passes)?;
+    let evaluator = Evaluator::new(&search, &bed, &spec.pass, &c.out, passes)?;
     let mut case = match &c.point {
         Point::Family { x, offset_m } => evaluator.point_case(x, *offset_m, "")?,
         Point::Design { name } => {

@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::experiment::{Lookup, ResultCache};
 use crate::scenario::soil_bin::bed::Bed;
 use crate::scenario::soil_bin::pass_case::PassRun;
+use crate::scenario::soil_bin::spec::PassSettings;
 use crate::scenario::soil_bin::tool_pass::{PassEvent, TillResult, pass_inputs};
 use crate::search::surrogate::{BatchObjective, Evaluation, Role};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -173,6 +174,7 @@ fn bits(v: f64) -> u64 {
 pub(super) struct Evaluator<'a> {
     search: &'a DesignSearch,
     bed: &'a Bed,
+    pass: &'a PassSettings,
     dir: PathBuf,
     running: PathBuf,
     bed_id: String,
@@ -184,6 +186,7 @@ impl<'a> Evaluator<'a> {
     pub(super) fn new(
         search: &'a DesignSearch,
         bed: &'a Bed,
+        pass: &'a PassSettings,
         out: &Path,
         passes: ResultCache,
     ) -> Result<Self> {
@@ -203,6 +206,7 @@ impl<'a> Evaluator<'a> {
         Ok(Evaluator {
             search,
             bed,
+            pass,
             dir,
             running,
             bed_id,
@@ -278,7 +282,7 @@ impl<'a> Evaluator<'a> {
         let (mesh, _) = self.tool(case)?;
         let depth = case.design.working_depth_m();
         for &speed in &self.search.file.speeds_kmh {
-            let key = pass_inputs(self.bed, case.design.name(), &mesh, depth, speed);
+            let key = pass_inputs(self.bed, self.pass, case.design.name(), &mesh, depth, speed);
             if let Lookup::Hit(stored) = self.passes.get::<PassRun>(&key)? {
                 record.passes.push(pass_record(speed, &stored.result));
             }
@@ -355,6 +359,7 @@ impl<'a> Evaluator<'a> {
                 // ran on this bed (the same tool, depth and speed) is not run again.
                 let run = PassRun {
                     bed: self.bed,
+                    pass: self.pass,
                     design_name: case.design.name(),
                     mesh: &mesh,
                     parts: &parts,
