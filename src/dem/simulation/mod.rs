@@ -53,7 +53,9 @@ pub struct SimConfig {
     /// by default; against walls and meshes the two models agree).
     pub rolling_model: RollingModel,
     /// Which rule bounds the tangential force (EDEM's by default; LIGGGHTS's for cross-code
-    /// checks). Not stored yet: a restored run takes EDEM's.
+    /// checks). Left out of the config's own serialised form, whose JSON keys the result
+    /// cache's passes (a pass key adds it where it is not EDEM's); the checkpoint stores it
+    /// beside the config (format 6; older files read EDEM's, which they ran).
     #[serde(skip)]
     pub tangential_model: TangentialModel,
 }

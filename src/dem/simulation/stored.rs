@@ -14,6 +14,7 @@
 
 use super::{Scratch, Simulation, WallSlot};
 use crate::dem::checkpoint;
+use crate::dem::contact::mindlin::TangentialModel;
 use crate::dem::contact::rolling::RollingModel;
 use crate::dem::material::MaterialSet;
 use crate::dem::mesh::Vec3;
@@ -24,7 +25,7 @@ use crate::dem::sleep::Sleep;
 use crate::dem::surface::{MovingMesh, PlaneWall};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-/// Format 5 (the newest), as written (borrowing the state: a bed is large).
+/// Format 6 (the newest), as written (borrowing the state: a bed is large).
 #[derive(Serialize)]
 struct RecordRef<'a> {
     config: &'a SimConfig,
@@ -40,6 +41,8 @@ struct RecordRef<'a> {
     forces_valid: bool,
     sleep: &'a Option<Sleep>,
     rolling_limit: &'a [f64],
+    /// Beside the config, whose serialised form leaves it out (see `SimConfig`).
+    tangential_model: TangentialModel,
 }
 
 /// The settings as formats 1 and 2 stored them.
@@ -154,10 +157,10 @@ struct RecordV4 {
     sleep: Option<Sleep>,
 }
 
-impl From<RecordV4> for Record {
+impl From<RecordV4> for RecordV5 {
     fn from(r: RecordV4) -> Self {
         let n = r.particles.len();
-        Record {
+        RecordV5 {
             config: r.config,
             materials: r.materials,
             particles: r.particles,
@@ -175,7 +178,46 @@ impl From<RecordV4> for Record {
     }
 }
 
-/// Format 5 (the newest), as read.
+/// Format 5, as read: format 6 without the tangential model (a restored run took EDEM's).
+#[derive(Deserialize)]
+struct RecordV5 {
+    config: SimConfig,
+    materials: MaterialSet,
+    particles: Particles,
+    walls: Vec<PlaneWall>,
+    meshes: Vec<MovingMesh>,
+    time: f64,
+    step_count: u64,
+    neighbors: NeighborList,
+    slot_count: Vec<u8>,
+    slots: Vec<[WallSlot; WALL_SLOTS]>,
+    forces_valid: bool,
+    sleep: Option<Sleep>,
+    rolling_limit: Vec<f64>,
+}
+
+impl From<RecordV5> for Record {
+    fn from(r: RecordV5) -> Self {
+        Record {
+            config: r.config,
+            materials: r.materials,
+            particles: r.particles,
+            walls: r.walls,
+            meshes: r.meshes,
+            time: r.time,
+            step_count: r.step_count,
+            neighbors: r.neighbors,
+            slot_count: r.slot_count,
+            slots: r.slots,
+            forces_valid: r.forces_valid,
+            sleep: r.sleep,
+            rolling_limit: r.rolling_limit,
+            tangential_model: TangentialModel::Edem,
+        }
+    }
+}
+
+/// Format 6 (the newest), as read.
 #[derive(Deserialize)]
 struct Record {
     config: SimConfig,
@@ -191,6 +233,7 @@ struct Record {
     forces_valid: bool,
     sleep: Option<Sleep>,
     rolling_limit: Vec<f64>,
+    tangential_model: TangentialModel,
 }
 
 /// Format 1: format 2 with `pair_out`, a per-pair output kept empty since format 1 was
@@ -245,8 +288,10 @@ impl From<Record> for Simulation {
         // Stored beside the particles (their serialised form has no such column).
         particles.rolling_limit = r.rolling_limit;
         particles.rolling_limit.resize(particles.len(), 0.0);
+        let mut config = r.config;
+        config.tangential_model = r.tangential_model;
         Simulation {
-            config: r.config,
+            config,
             materials: r.materials,
             particles,
             walls: r.walls,
@@ -280,6 +325,7 @@ impl Serialize for Simulation {
             forces_valid: self.forces_valid,
             sleep: &self.sleep,
             rolling_limit: &self.particles.rolling_limit,
+            tangential_model: self.config.tangential_model,
         }
         .serialize(s)
     }
@@ -291,11 +337,12 @@ impl<'de> Deserialize<'de> for Simulation {
             // Each older record converts to the next: a new format adds one conversion.
             1 => {
                 let v3 = RecordV3::from(RecordV2::from(RecordV1::deserialize(d)?));
-                Record::from(RecordV4::from(v3))
+                RecordV5::from(RecordV4::from(v3)).into()
             }
-            2 => RecordV4::from(RecordV3::from(RecordV2::deserialize(d)?)).into(),
-            3 => RecordV4::from(RecordV3::deserialize(d)?).into(),
-            4 => RecordV4::deserialize(d)?.into(),
+            2 => RecordV5::from(RecordV4::from(RecordV3::from(RecordV2::deserialize(d)?))).into(),
+            3 => RecordV5::from(RecordV4::from(RecordV3::deserialize(d)?)).into(),
+            4 => RecordV5::from(RecordV4::deserialize(d)?).into(),
+            5 => RecordV5::deserialize(d)?.into(),
             _ => Record::deserialize(d)?,
         };
         Ok(record.into())
@@ -384,6 +431,24 @@ mod tests {
         sleep: &'a Option<Sleep>,
     }
 
+    /// Format 5 as it was written (format 4 with the rolling limits).
+    #[derive(Serialize)]
+    struct WriteV5<'a> {
+        config: &'a SimConfig,
+        materials: &'a MaterialSet,
+        particles: &'a Particles,
+        walls: &'a [PlaneWall],
+        meshes: &'a [MovingMesh],
+        time: f64,
+        step_count: u64,
+        neighbors: &'a NeighborList,
+        slot_count: &'a [u8],
+        slots: &'a [[WallSlot; WALL_SLOTS]],
+        forces_valid: bool,
+        sleep: &'a Option<Sleep>,
+        rolling_limit: &'a [f64],
+    }
+
     fn small_system() -> Simulation {
         small_system_with(RollingModel::OwnSpin, 0.0051)
     }
@@ -424,12 +489,13 @@ mod tests {
     fn files_of_every_format_read_back_and_run_on_bit_for_bit() {
         let sim = small_system();
         let dir = std::env::temp_dir().join(format!("subsoil-stored-{}", std::process::id()));
-        let (v1, v2, v3, v4, v5) = (
+        let (v1, v2, v3, v4, v5, v6) = (
             dir.join("v1.state"),
             dir.join("v2.state"),
             dir.join("v3.state"),
             dir.join("v4.state"),
             dir.join("v5.state"),
+            dir.join("v6.state"),
         );
         let c = &sim.config;
         let config = || ConfigV2 {
@@ -498,8 +564,24 @@ mod tests {
             sleep: &sim.sleep,
         };
         checkpoint::save_state_as(&fourth, &v4, 4).unwrap();
-        sim.save_checkpoint(&v5).unwrap();
-        let mut runs: Vec<Simulation> = [&v1, &v2, &v3, &v4, &v5]
+        let fifth = WriteV5 {
+            config: &sim.config,
+            materials: &sim.materials,
+            particles: &sim.particles,
+            walls: &sim.walls,
+            meshes: &sim.meshes,
+            time: sim.time,
+            step_count: sim.step_count,
+            neighbors: &sim.neighbors,
+            slot_count: &sim.slot_count,
+            slots: &sim.slots,
+            forces_valid: sim.forces_valid,
+            sleep: &sim.sleep,
+            rolling_limit: &sim.particles.rolling_limit,
+        };
+        checkpoint::save_state_as(&fifth, &v5, 5).unwrap();
+        sim.save_checkpoint(&v6).unwrap();
+        let mut runs: Vec<Simulation> = [&v1, &v2, &v3, &v4, &v5, &v6]
             .iter()
             .map(|p| Simulation::load_checkpoint(p).unwrap())
             .collect();
@@ -508,6 +590,7 @@ mod tests {
         for (k, s) in runs.iter_mut().enumerate() {
             assert_eq!(s.state_hash(), sim.state_hash(), "format {} read", k + 1);
             assert_eq!(s.config().rolling_model, RollingModel::OwnSpin);
+            assert_eq!(s.config().tangential_model, TangentialModel::Edem);
             assert!(s.sleep_settings().is_none());
             s.run(50).unwrap();
             assert_eq!(
@@ -518,6 +601,25 @@ mod tests {
             );
         }
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_restored_run_keeps_its_tangential_model() {
+        let mut sim = small_system();
+        sim.config.tangential_model = TangentialModel::LiggghtsHistory;
+        let path =
+            std::env::temp_dir().join(format!("subsoil-tangential-{}.state", std::process::id()));
+        sim.save_checkpoint(&path).unwrap();
+        let mut restored = Simulation::load_checkpoint(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(
+            restored.config().tangential_model,
+            TangentialModel::LiggghtsHistory
+        );
+        let mut reference = sim.clone();
+        reference.run(50).unwrap();
+        restored.run(50).unwrap();
+        assert_eq!(restored.state_hash(), reference.state_hash());
     }
 
     #[test]

@@ -237,6 +237,9 @@ pub fn pass_inputs(
     });
     let mut content = content;
     // Added only when set, so that every pass run to its travel limit keeps its key.
+    if !bed.sim.config().tangential_model.is_default() {
+        content["tangential_model"] = serde_json::json!(bed.sim.config().tangential_model);
+    }
     if let Some(u) = pass.until_steady {
         content["until_steady"] = serde_json::json!(u);
     }
