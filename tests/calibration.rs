@@ -52,7 +52,7 @@ const B33: f64 = 0.6;
 fn coded(model: &SoilModel, layer: usize) -> [f64; 3] {
     let mut u = [0.0; 3];
     for (i, (name, lo, hi)) in RANGES.iter().enumerate() {
-        let v = model.parameter(layer, name).unwrap();
+        let v = model.parameter(layer, name.parse().unwrap());
         u[i] = (v - 0.5 * (lo + hi)) / (0.5 * (hi - lo));
     }
     u
@@ -492,7 +492,10 @@ fn bad_calibration_files_are_refused_naming_file_and_field() {
         "\"seed\": 11",
         "\"seed\": 11, \"fixed\": { \"poisson\": 0.3 }",
     ));
-    assert!(e.contains("fixed.poisson"), "{e}");
+    assert!(
+        e.contains("fixed") && e.contains("`poisson`") && e.contains("soil_steel.restitution"),
+        "{e}"
+    );
     let e = spec_error(&good.replace("\"seed\": 11", "\"seed\": 11, \"colour\": 3"));
     assert!(e.contains("bad.json") && e.contains("colour"), "{e}");
     let e = spec_error(&good.replace(
@@ -514,7 +517,7 @@ fn measured_profile_example_loads_and_bad_profiles_are_refused() {
         assert_eq!(spec.factors.len(), 1);
         assert_eq!(spec.measured.repeats_deg.len(), 5);
         let l = model.layer_index(name).unwrap();
-        let g = model.parameter(l, &p.factor).unwrap();
+        let g = model.parameter(l, p.factor);
         assert!((spec.factors[0].low - 0.5 * g).abs() < 1e-12);
         assert!((spec.factors[0].high - 1.6 * g).abs() < 1e-12);
     }
@@ -558,7 +561,7 @@ fn shipped_calibration_files_load() {
         );
         // Every factor's range brackets the Table 1 value.
         for f in &s.spec.factors {
-            let v = s.model.parameter(s.layer, &f.name).unwrap();
+            let v = s.model.parameter(s.layer, f.name);
             assert!(f.low < v && v < f.high, "{layer} {}: {v} outside", f.name);
         }
     }

@@ -78,7 +78,7 @@ fn run_with(model: &SoilModel, spec: &HeapTestSpec, seed: u64) -> HeapTestResult
 fn angles_at(changes: &[(&str, f64)], cone: bool) -> (f64, f64) {
     let mut m = table1();
     for (field, value) in changes {
-        m.set_parameter(0, field, *value).unwrap();
+        m.set_parameter(0, field.parse().unwrap(), *value);
     }
     let spec = small("funnel.json");
     let runs: Vec<(f64, f64)> = (SEED..SEED + 1)

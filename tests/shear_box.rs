@@ -41,7 +41,7 @@ fn coarse_spec() -> ShearBoxSpec {
 
 fn with_all_layers(mut m: SoilModel, name: &str, v: f64) -> SoilModel {
     for k in 0..m.layers.len() {
-        m.set_parameter(k, name, v).unwrap();
+        m.set_parameter(k, name.parse().unwrap(), v);
     }
     m
 }

@@ -18,7 +18,7 @@ use crate::calibration::regression::{Fit, fit, quadratic_terms};
 use crate::calibration::spec::Response;
 use crate::error::{Error, Result};
 use crate::observe::Observer;
-use crate::soil::{PARAMETERS, SoilModel};
+use crate::soil::{SoilModel, SoilParameter};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -78,8 +78,8 @@ impl Target {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointFactor {
-    /// Parameter name (from [`PARAMETERS`]).
-    pub name: String,
+    /// The parameter (any but the particle radius).
+    pub name: SoilParameter,
     /// Range as multiples of the layer's value in the starting model.
     pub range_factor: [f64; 2],
 }
@@ -132,10 +132,7 @@ impl JointSpec {
             return Ok(None);
         }
         let source = path.display().to_string();
-        let spec: JointSpec = serde_json::from_value(value).map_err(|e| Error::Parse {
-            file: source.clone(),
-            message: e.to_string(),
-        })?;
+        let spec: JointSpec = crate::io::json::from_value(value, &source)?;
         let mut model = SoilModel::load_named_in(path, &spec.soil_model)?;
         spec.validate(&source, &model)?;
         if let Some(r) = spec.particle_radius_mm {
@@ -153,10 +150,14 @@ impl JointSpec {
             return Err(field("factors".into(), "lists no factor".into()));
         }
         for (i, f) in self.factors.iter().enumerate() {
-            if !PARAMETERS.contains(&f.name.as_str()) || f.name == "particle_radius_mm" {
+            if f.name == SoilParameter::ParticleRadius {
                 return Err(field(
                     format!("factors[{i}].name"),
-                    format!("is {:?}; known: {}", f.name, PARAMETERS.join(", ")),
+                    format!(
+                        "is {}, which a joint calibration cannot vary; known: {}",
+                        f.name,
+                        SoilParameter::known()
+                    ),
                 ));
             }
             let [lo, hi] = f.range_factor;
@@ -325,8 +326,8 @@ pub struct ResponseFit {
 pub struct JointLayerResult {
     /// Layer name.
     pub layer: String,
-    /// Factor names.
-    pub factors: Vec<String>,
+    /// The factors.
+    pub factors: Vec<SoilParameter>,
     /// Factor ranges, file units.
     pub ranges: Vec<[f64; 2]>,
     /// Every run.
@@ -392,10 +393,11 @@ pub fn calibrate_layer(
     let layer = model.layer_index(layer_name)?;
     let targets = &spec.layers[layer_name].targets;
     let k = spec.factors.len();
-    let names: Vec<String> = spec.factors.iter().map(|f| f.name.clone()).collect();
+    let params: Vec<SoilParameter> = spec.factors.iter().map(|f| f.name).collect();
+    let names: Vec<String> = params.iter().map(|p| p.to_string()).collect();
     let mut ranges = Vec::new();
     for f in &spec.factors {
-        let v = model.parameter(layer, &f.name)?;
+        let v = model.parameter(layer, f.name);
         ranges.push([v * f.range_factor[0], v * f.range_factor[1]]);
     }
     let bounds = Bounds::new(
@@ -408,8 +410,8 @@ pub fn calibrate_layer(
         .collect::<Result<_>>()?;
     let model_at = |real: &[f64]| -> Result<SoilModel> {
         let mut m = model.clone();
-        for (name, v) in names.iter().zip(real) {
-            m.set_parameter(layer, name, *v)?;
+        for (p, v) in params.iter().zip(real) {
+            m.set_parameter(layer, *p, *v);
         }
         m.validate(source)?;
         Ok(m)
@@ -658,7 +660,7 @@ pub fn calibrate_layer(
     }
     Ok(JointLayerResult {
         layer: layer_name.to_string(),
-        factors: names,
+        factors: params,
         ranges,
         runs,
         fits,
@@ -851,8 +853,8 @@ mod tests {
         ) -> Result<f64> {
             use rand::SeedableRng;
             use rand_distr::{Distribution, Normal};
-            let g = model.parameter(layer, "soil_soil.surface_energy_j_m2")?;
-            let mr = model.parameter(layer, "soil_soil.rolling_friction")?;
+            let g = model.parameter(layer, SoilParameter::SoilSoilSurfaceEnergy);
+            let mr = model.parameter(layer, SoilParameter::SoilSoilRollingFriction);
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed * 7 + self.response as u64);
             let noise: f64 = Normal::new(0.0, 1.0).unwrap().sample(&mut rng);
             Ok(match (self.response, self.proportional) {
@@ -869,12 +871,8 @@ mod tests {
     fn toy_spec(model: &SoilModel, proportional: bool) -> JointSpec {
         // Targets from the truth γ = 3.5 J/m², μr = 0.10 (plough layer: 2.79, 0.07 in Table 1).
         let mut truth = model.clone();
-        truth
-            .set_parameter(0, "soil_soil.surface_energy_j_m2", 3.5)
-            .unwrap();
-        truth
-            .set_parameter(0, "soil_soil.rolling_friction", 0.10)
-            .unwrap();
+        truth.set_parameter(0, SoilParameter::SoilSoilSurfaceEnergy, 3.5);
+        truth.set_parameter(0, SoilParameter::SoilSoilRollingFriction, 0.10);
         let mut targets = Vec::new();
         for response in [Response::FunnelAngle, Response::ShearCohesionKpa] {
             let toy = Toy {
@@ -900,11 +898,11 @@ mod tests {
             particle_radius_mm: None,
             factors: vec![
                 JointFactor {
-                    name: "soil_soil.surface_energy_j_m2".into(),
+                    name: SoilParameter::SoilSoilSurfaceEnergy,
                     range_factor: [0.5, 2.0],
                 },
                 JointFactor {
-                    name: "soil_soil.rolling_friction".into(),
+                    name: SoilParameter::SoilSoilRollingFriction,
                     range_factor: [0.5, 2.5],
                 },
             ],

@@ -6,7 +6,7 @@
 
 use crate::calibration::spec::{CalibrationSpec, DesignSpec, FactorSpec, MeasuredAngle, Response};
 use crate::error::{Error, Result};
-use crate::soil::SoilModel;
+use crate::soil::{SoilModel, SoilParameter};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -38,7 +38,7 @@ pub struct MeasuredProfile {
     #[serde(default)]
     pub response: Response,
     /// The factor calibrated in every layer (the others keep the model's values).
-    pub factor: String,
+    pub factor: SoilParameter,
     /// The factor's range, as multiples of each layer's current value.
     pub range_factor: [f64; 2],
     /// Levels of the one-factor design.
@@ -62,10 +62,7 @@ impl MeasuredProfile {
         if value.get("layers").is_none() {
             return Ok(None);
         }
-        let p: MeasuredProfile = serde_json::from_value(value).map_err(|e| Error::Parse {
-            file: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let p: MeasuredProfile = crate::io::json::from_value(value, &path.display().to_string())?;
         let source = path.display().to_string();
         let model = SoilModel::load_named_in(path, &p.soil_model)?;
         p.validate(&source, &model)?;
@@ -106,13 +103,13 @@ impl MeasuredProfile {
     /// The one-factor calibration of layer `name`, first design seed `seed`.
     pub fn layer_spec(&self, model: &SoilModel, name: &str, seed: u64) -> Result<CalibrationSpec> {
         let layer = model.layer_index(name)?;
-        let current = model.parameter(layer, &self.factor)?;
+        let current = model.parameter(layer, self.factor);
         let m = &self.layers[name];
         let mut spec = one_factor_spec(
             OneFactor {
                 layer: name,
                 response: self.response,
-                factor: &self.factor,
+                factor: self.factor,
                 current,
                 range: self.range_factor,
                 levels: self.levels,
@@ -141,7 +138,7 @@ pub struct OneFactor<'a> {
     /// Measured response.
     pub response: Response,
     /// Calibrated parameter.
-    pub factor: &'a str,
+    pub factor: SoilParameter,
     /// Its current value (the range is relative to it).
     pub current: f64,
     /// Range as multiples of `current`.
@@ -171,7 +168,7 @@ pub fn one_factor_spec(f: OneFactor, measured: MeasuredAngle) -> CalibrationSpec
         accept_unidentifiable: false,
         measured,
         factors: vec![FactorSpec {
-            name: f.factor.into(),
+            name: f.factor,
             low: f.range[0] * f.current,
             high: f.range[1] * f.current,
         }],

@@ -18,7 +18,7 @@ use crate::calibration::regression::{Fit, Term, fit, linear_terms, quadratic_ter
 use crate::calibration::spec::{CalibrationSetup, DesignSpec, FactorSpec};
 use crate::error::{Error, Result};
 use crate::observe::Observer;
-use crate::soil::SoilModel;
+use crate::soil::{SoilModel, SoilParameter};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -240,7 +240,7 @@ pub struct CalibrationReport {
     /// Factors and their ranges.
     pub factors: Vec<Factor>,
     /// Fixed parameters.
-    pub fixed: BTreeMap<String, f64>,
+    pub fixed: BTreeMap<SoilParameter, f64>,
     /// Nominal particle radius simulated, mm.
     pub particle_radius_mm: f64,
     /// The design's funnel tests, in standard order.
@@ -472,11 +472,12 @@ pub fn calibrate(
         let bounds = Bounds::coded(k)?;
         let prior = match &spec.prior {
             Some(p) => {
-                let real = names
+                let real = spec
+                    .factors
                     .iter()
-                    .map(|n| {
-                        p.get(n).copied().ok_or_else(|| {
-                            Error::field(&setup.source, format!("prior.{n}"), "is missing")
+                    .map(|f| {
+                        p.get(&f.name).copied().ok_or_else(|| {
+                            Error::field(&setup.source, format!("prior.{}", f.name), "is missing")
                         })
                     })
                     .collect::<Result<Vec<f64>>>()?;
@@ -676,7 +677,7 @@ impl<S: AngleOfRepose + Sync, P: Observer<Progress> + Send> Runner<'_, S, P> {
     fn model_at(&self, real: &[f64]) -> Result<SoilModel> {
         let mut m = self.setup.model.clone();
         for (f, v) in self.setup.spec.factors.iter().zip(real) {
-            m.set_parameter(self.setup.layer, &f.name, *v)?;
+            m.set_parameter(self.setup.layer, f.name, *v);
         }
         m.validate(&self.setup.source)?;
         Ok(m)
@@ -874,21 +875,22 @@ fn steepest_ascent<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
         .zip(&best.real)
         .zip(&step_real)
         .map(|((f, v), s)| {
-            if *s == 0.0 {
+            let name = f.name.parse()?;
+            Ok(if *s == 0.0 {
                 FactorSpec {
-                    name: f.name.clone(),
+                    name,
                     low: f.low,
                     high: f.high,
                 }
             } else {
                 FactorSpec {
-                    name: f.name.clone(),
+                    name,
                     low: v - s.abs(),
                     high: v + s.abs(),
                 }
-            }
+            })
         })
-        .collect();
+        .collect::<Result<_>>()?;
     Ok(SteepestAscent {
         direction: if ascend { "ascent" } else { "descent" }.into(),
         moved: factors

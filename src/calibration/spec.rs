@@ -8,7 +8,7 @@
 
 use crate::calibration::doe::{BOX_BEHNKEN_DEFAULT_CENTER_POINTS, CcdAlpha, Factor};
 use crate::error::{Error, Result};
-use crate::soil::{PARAMETERS, SoilModel};
+use crate::soil::{SoilModel, SoilParameter};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -74,12 +74,12 @@ impl Response {
     }
 }
 
-/// A factor as written: a parameter name of [`PARAMETERS`] and its range in file units.
+/// A factor as written: a soil parameter and its range in file units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FactorSpec {
-    /// Parameter name (e.g. `soil_soil.rolling_friction`).
-    pub name: String,
+    /// The parameter (e.g. `soil_soil.rolling_friction`).
+    pub name: SoilParameter,
     /// Value at coded −1.
     pub low: f64,
     /// Value at coded +1.
@@ -223,11 +223,11 @@ pub struct CalibrationSpec {
     /// the design centre or the prior, reported as one point of that surface).
     #[serde(default)]
     pub accept_unidentifiable: bool,
-    /// Factors varied by the design (names from [`PARAMETERS`]).
+    /// Factors varied by the design.
     pub factors: Vec<FactorSpec>,
-    /// Parameters set before the design runs (names from [`PARAMETERS`]), overriding the model.
+    /// Parameters set before the design runs, overriding the model.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub fixed: BTreeMap<String, f64>,
+    pub fixed: BTreeMap<SoilParameter, f64>,
     /// The design.
     pub design: DesignSpec,
     /// Funnel tests per design run, each with its own seed; every test is one observation.
@@ -247,7 +247,7 @@ pub struct CalibrationSpec {
     /// A prior guess of the factors (real units): the inverse solve takes the solution nearest it
     /// instead of the design centre.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub prior: Option<BTreeMap<String, f64>>,
+    pub prior: Option<BTreeMap<SoilParameter, f64>>,
     /// Nominal particle radius to simulate with, mm (coarse graining); absent: the layer's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub particle_radius_mm: Option<f64>,
@@ -261,21 +261,6 @@ pub struct CalibrationSpec {
 
 fn field(source: &str, name: impl Into<String>, message: impl Into<String>) -> Error {
     Error::field(source, name, message)
-}
-
-fn check_parameter_name(source: &str, at: &str, name: &str) -> Result<()> {
-    if PARAMETERS.contains(&name) {
-        Ok(())
-    } else {
-        Err(field(
-            source,
-            at,
-            format!(
-                "names unknown parameter {name:?}; known: {}",
-                PARAMETERS.join(", ")
-            ),
-        ))
-    }
 }
 
 fn check_angle(source: &str, at: &str, a: f64) -> Result<()> {
@@ -293,10 +278,7 @@ fn check_angle(source: &str, at: &str, a: f64) -> Result<()> {
 impl CalibrationSpec {
     /// Parses `text` (from `source`, used in errors) and checks what needs no soil model.
     pub fn from_json(text: &str, source: &str) -> Result<Self> {
-        let spec: CalibrationSpec = serde_json::from_str(text).map_err(|e| Error::Parse {
-            file: source.into(),
-            message: e.to_string(),
-        })?;
+        let spec: CalibrationSpec = crate::io::json::from_json(text, source)?;
         spec.validate(source)?;
         Ok(spec)
     }
@@ -362,7 +344,6 @@ impl CalibrationSpec {
         }
         for (i, f) in self.factors.iter().enumerate() {
             let at = format!("factors[{i}]");
-            check_parameter_name(source, &format!("{at}.name"), &f.name)?;
             if !(f.low.is_finite() && f.high.is_finite() && f.low < f.high) {
                 return Err(field(
                     source,
@@ -385,7 +366,6 @@ impl CalibrationSpec {
             }
         }
         for (name, v) in &self.fixed {
-            check_parameter_name(source, &format!("fixed.{name}"), name)?;
             if !v.is_finite() {
                 return Err(field(source, format!("fixed.{name}"), "must be finite"));
             }
@@ -420,8 +400,11 @@ impl CalibrationSpec {
             ));
         }
         if self.particle_radius_mm.is_some()
-            && (self.fixed.contains_key("particle_radius_mm")
-                || self.factors.iter().any(|f| f.name == "particle_radius_mm"))
+            && (self.fixed.contains_key(&SoilParameter::ParticleRadius)
+                || self
+                    .factors
+                    .iter()
+                    .any(|f| f.name == SoilParameter::ParticleRadius))
         {
             return Err(field(
                 source,
@@ -506,7 +489,7 @@ impl CalibrationSpec {
         self.factors
             .iter()
             .map(|f| Factor {
-                name: f.name.clone(),
+                name: f.name.to_string(),
                 low: f.low,
                 high: f.high,
             })
@@ -559,10 +542,10 @@ impl CalibrationSetup {
                 )
             })?;
         for (name, v) in &spec.fixed {
-            model.set_parameter(layer, name, *v)?;
+            model.set_parameter(layer, *name, *v);
         }
         if let Some(r) = spec.particle_radius_mm {
-            model.set_parameter(layer, "particle_radius_mm", r)?;
+            model.set_parameter(layer, SoilParameter::ParticleRadius, r);
         }
         model
             .validate(source)
@@ -570,7 +553,7 @@ impl CalibrationSetup {
         for (i, f) in spec.factors.iter().enumerate() {
             for (end, v) in [("low", f.low), ("high", f.high)] {
                 let mut m = model.clone();
-                m.set_parameter(layer, &f.name, v)?;
+                m.set_parameter(layer, f.name, v);
                 m.validate(source).map_err(|e| {
                     field(
                         source,

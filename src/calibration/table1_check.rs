@@ -9,12 +9,12 @@ use super::pipeline::{AngleOfRepose, CalibrationReport, Progress, calibrate};
 use super::spec::{CalibrationSetup, MeasuredAngle, Response};
 use crate::error::{Error, Result};
 use crate::observe::Observer;
-use crate::soil::SoilModel;
+use crate::soil::{SoilModel, SoilParameter};
 use rayon::prelude::*;
 use std::path::PathBuf;
 
 /// The calibrated factor.
-pub const PARAMETER: &str = "soil_soil.surface_energy_j_m2";
+pub const PARAMETER: SoilParameter = SoilParameter::SoilSoilSurfaceEnergy;
 /// The design's range, as factors of the Table 1 value (not centred on it, on purpose).
 pub const RANGE: (f64, f64) = (0.5, 1.6);
 /// Levels of the design.
@@ -122,7 +122,7 @@ impl RoundTrip {
         let l = &model.layers[layer];
         let mut at_table1 = model.clone();
         if let Some(r) = self.radius_mm {
-            at_table1.set_parameter(layer, "particle_radius_mm", r)?;
+            at_table1.set_parameter(layer, SoilParameter::ParticleRadius, r);
         }
         let seeds: Vec<u64> =
             (MEASURED_SEED_BASE..MEASURED_SEED_BASE + self.seeds as u64).collect();
@@ -158,9 +158,12 @@ impl RoundTrip {
         let recovered = report
             .solution
             .values
-            .get(PARAMETER)
+            .get(PARAMETER.as_str())
             .copied()
-            .unwrap_or(f64::NAN);
+            .ok_or_else(|| Error::Input {
+                file: setup.source.clone(),
+                message: format!("the calibration's solution has no value of {PARAMETER}"),
+            })?;
         let signed_error = (recovered - gamma) / gamma;
         let interval = report.solution.interval_95;
         let covers = interval.is_some_and(|[lo, hi]| lo <= gamma && gamma <= hi);

@@ -248,9 +248,14 @@ fn run_profile(
         };
         let dir = out.join(name);
         write_report(&report, &dir).with_context(|| format!("writing {}", dir.display()))?;
-        let value = report.solution.values[&profile.factor];
+        let value = report
+            .solution
+            .values
+            .get(profile.factor.as_str())
+            .copied()
+            .with_context(|| format!("layer {name}: the solution has no {}", profile.factor))?;
         let layer = calibrated.layer_index(name)?;
-        calibrated.set_parameter(layer, &profile.factor, value)?;
+        calibrated.set_parameter(layer, profile.factor, value);
         rows.push(serde_json::json!({
             "layer": name, "factor": profile.factor, "value": value,
             "interval_95": report.solution.interval_95, "in_range": report.solution.in_range,
@@ -355,7 +360,7 @@ fn run_joint(a: &CalibrateArgs, spec: &JointSpec, model: &SoilModel) -> anyhow::
         write_layer_report(&r, &dir).with_context(|| format!("writing {}", dir.display()))?;
         let layer = calibrated.layer_index(name)?;
         for (f, v) in r.factors.iter().zip(&r.values) {
-            calibrated.set_parameter(layer, f, *v)?;
+            calibrated.set_parameter(layer, *f, *v);
         }
         calibrated.layers[layer].provenance = Some(format!(
             "calibrated by `subsoil calibrate {}` ({}): {}",

@@ -98,17 +98,87 @@ pub struct SoilModel {
     pub steel: Steel,
 }
 
-/// Calibratable per-layer parameters, by the names used in calibration files.
-pub const PARAMETERS: [&str; 8] = [
-    "soil_soil.restitution",
-    "soil_soil.static_friction",
-    "soil_soil.rolling_friction",
-    "soil_soil.surface_energy_j_m2",
-    "soil_steel.restitution",
-    "soil_steel.static_friction",
-    "soil_steel.rolling_friction",
-    "particle_radius_mm",
-];
+/// A calibratable per-layer parameter; its serde name is the one calibration files use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum SoilParameter {
+    /// Soil–soil coefficient of restitution.
+    #[serde(rename = "soil_soil.restitution")]
+    SoilSoilRestitution,
+    /// Soil–soil static friction.
+    #[serde(rename = "soil_soil.static_friction")]
+    SoilSoilStaticFriction,
+    /// Soil–soil rolling friction.
+    #[serde(rename = "soil_soil.rolling_friction")]
+    SoilSoilRollingFriction,
+    /// Soil–soil surface energy, J/m².
+    #[serde(rename = "soil_soil.surface_energy_j_m2")]
+    SoilSoilSurfaceEnergy,
+    /// Soil–steel coefficient of restitution.
+    #[serde(rename = "soil_steel.restitution")]
+    SoilSteelRestitution,
+    /// Soil–steel static friction.
+    #[serde(rename = "soil_steel.static_friction")]
+    SoilSteelStaticFriction,
+    /// Soil–steel rolling friction.
+    #[serde(rename = "soil_steel.rolling_friction")]
+    SoilSteelRollingFriction,
+    /// Nominal particle radius, mm.
+    #[serde(rename = "particle_radius_mm")]
+    ParticleRadius,
+}
+
+impl SoilParameter {
+    /// Every parameter, in the files' order.
+    pub const ALL: [SoilParameter; 8] = [
+        Self::SoilSoilRestitution,
+        Self::SoilSoilStaticFriction,
+        Self::SoilSoilRollingFriction,
+        Self::SoilSoilSurfaceEnergy,
+        Self::SoilSteelRestitution,
+        Self::SoilSteelStaticFriction,
+        Self::SoilSteelRollingFriction,
+        Self::ParticleRadius,
+    ];
+
+    /// The name calibration files use.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::SoilSoilRestitution => "soil_soil.restitution",
+            Self::SoilSoilStaticFriction => "soil_soil.static_friction",
+            Self::SoilSoilRollingFriction => "soil_soil.rolling_friction",
+            Self::SoilSoilSurfaceEnergy => "soil_soil.surface_energy_j_m2",
+            Self::SoilSteelRestitution => "soil_steel.restitution",
+            Self::SoilSteelStaticFriction => "soil_steel.static_friction",
+            Self::SoilSteelRollingFriction => "soil_steel.rolling_friction",
+            Self::ParticleRadius => "particle_radius_mm",
+        }
+    }
+
+    /// Every name, comma-separated (for error messages).
+    pub fn known() -> String {
+        Self::ALL.map(Self::as_str).join(", ")
+    }
+}
+
+impl std::fmt::Display for SoilParameter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for SoilParameter {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|p| p.as_str() == name)
+            .ok_or_else(|| Error::Input {
+                file: "parameter".into(),
+                message: format!("unknown soil parameter {name:?}; known: {}", Self::known()),
+            })
+    }
+}
 
 impl SoilModel {
     /// Loads the soil model a settings file `file` names as `soil_model`: an absolute path as it
@@ -256,48 +326,35 @@ impl SoilModel {
         self.layers.len()
     }
 
-    /// Reads a calibratable parameter of layer `layer` (see [`PARAMETERS`]).
-    pub fn parameter(&self, layer: usize, name: &str) -> Result<f64> {
+    /// Reads a calibratable parameter of layer `layer`.
+    pub fn parameter(&self, layer: usize, p: SoilParameter) -> f64 {
         let l = &self.layers[layer];
-        Ok(match name {
-            "soil_soil.restitution" => l.soil_soil.restitution,
-            "soil_soil.static_friction" => l.soil_soil.static_friction,
-            "soil_soil.rolling_friction" => l.soil_soil.rolling_friction,
-            "soil_soil.surface_energy_j_m2" => l.soil_soil.surface_energy_j_m2,
-            "soil_steel.restitution" => l.soil_steel.restitution,
-            "soil_steel.static_friction" => l.soil_steel.static_friction,
-            "soil_steel.rolling_friction" => l.soil_steel.rolling_friction,
-            "particle_radius_mm" => l.particle_radius_mm,
-            _ => return Err(unknown_parameter(name)),
-        })
+        match p {
+            SoilParameter::SoilSoilRestitution => l.soil_soil.restitution,
+            SoilParameter::SoilSoilStaticFriction => l.soil_soil.static_friction,
+            SoilParameter::SoilSoilRollingFriction => l.soil_soil.rolling_friction,
+            SoilParameter::SoilSoilSurfaceEnergy => l.soil_soil.surface_energy_j_m2,
+            SoilParameter::SoilSteelRestitution => l.soil_steel.restitution,
+            SoilParameter::SoilSteelStaticFriction => l.soil_steel.static_friction,
+            SoilParameter::SoilSteelRollingFriction => l.soil_steel.rolling_friction,
+            SoilParameter::ParticleRadius => l.particle_radius_mm,
+        }
     }
 
-    /// Sets a calibratable parameter of layer `layer` (see [`PARAMETERS`]).
-    pub fn set_parameter(&mut self, layer: usize, name: &str, value: f64) -> Result<()> {
+    /// Sets a calibratable parameter of layer `layer`.
+    pub fn set_parameter(&mut self, layer: usize, p: SoilParameter, value: f64) {
         let l = &mut self.layers[layer];
-        let slot = match name {
-            "soil_soil.restitution" => &mut l.soil_soil.restitution,
-            "soil_soil.static_friction" => &mut l.soil_soil.static_friction,
-            "soil_soil.rolling_friction" => &mut l.soil_soil.rolling_friction,
-            "soil_soil.surface_energy_j_m2" => &mut l.soil_soil.surface_energy_j_m2,
-            "soil_steel.restitution" => &mut l.soil_steel.restitution,
-            "soil_steel.static_friction" => &mut l.soil_steel.static_friction,
-            "soil_steel.rolling_friction" => &mut l.soil_steel.rolling_friction,
-            "particle_radius_mm" => &mut l.particle_radius_mm,
-            _ => return Err(unknown_parameter(name)),
+        let slot = match p {
+            SoilParameter::SoilSoilRestitution => &mut l.soil_soil.restitution,
+            SoilParameter::SoilSoilStaticFriction => &mut l.soil_soil.static_friction,
+            SoilParameter::SoilSoilRollingFriction => &mut l.soil_soil.rolling_friction,
+            SoilParameter::SoilSoilSurfaceEnergy => &mut l.soil_soil.surface_energy_j_m2,
+            SoilParameter::SoilSteelRestitution => &mut l.soil_steel.restitution,
+            SoilParameter::SoilSteelStaticFriction => &mut l.soil_steel.static_friction,
+            SoilParameter::SoilSteelRollingFriction => &mut l.soil_steel.rolling_friction,
+            SoilParameter::ParticleRadius => &mut l.particle_radius_mm,
         };
         *slot = value;
-        Ok(())
-    }
-}
-
-fn unknown_parameter(name: &str) -> Error {
-    Error::Input {
-        file: "parameter".into(),
-        message: format!(
-            "unknown soil parameter {name:?}; known: {}",
-            PARAMETERS.join(", ")
-        ),
     }
 }
 
