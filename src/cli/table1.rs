@@ -4,10 +4,13 @@
 
 use super::calibrate::{ScenarioArgs, show_progress};
 use anyhow::Context;
-use std::path::PathBuf;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
 use subsoil::calibration::pipeline::Progress;
 use subsoil::calibration::report::write_report;
-use subsoil::calibration::table1_check::{LEVELS, PARAMETER, RANGE, RoundTrip, TOLERANCE};
+use subsoil::calibration::table1_check::{
+    LEVELS, LayerCheck, PARAMETER, RANGE, RoundTrip, TOLERANCE,
+};
 use subsoil::soil::SoilModel;
 
 /// The check's funnel: calibration/funnel.json with a smaller heap (9 d), which stays clear of
@@ -149,6 +152,36 @@ fn print_table(m: &SoilModel) {
     }
 }
 
+/// `table1 --json`: the file's layers.
+#[derive(Serialize)]
+struct TableDoc<'a> {
+    source: &'a Path,
+    description: &'a str,
+    radius_spread_percent: f64,
+    between_layers: &'a str,
+    notes: &'a [String],
+    layers: Vec<serde_json::Value>,
+}
+
+/// One layer's round trip as `table1 --check --json` writes it.
+#[derive(Serialize)]
+struct CheckRow<'a> {
+    #[serde(flatten)]
+    check: &'a LayerCheck,
+    /// The layer's calibration report.
+    report: PathBuf,
+}
+
+/// `table1 --check --json`.
+#[derive(Serialize)]
+struct CheckDoc<'a> {
+    source: &'a Path,
+    tolerance: f64,
+    pass: bool,
+    layers: Vec<serde_json::Value>,
+    check: Vec<CheckRow<'a>>,
+}
+
 /// Every layer with all its fields and the steel's.
 fn layers_json(m: &SoilModel) -> anyhow::Result<Vec<serde_json::Value>> {
     m.layers
@@ -168,12 +201,14 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
     let model = SoilModel::load(&a.material)?;
     if !a.check {
         if a.json {
-            let doc = serde_json::json!({
-                "source": a.material, "description": model.description,
-                "radius_spread_percent": model.radius_spread_percent,
-                "between_layers": model.between_layers, "notes": model.notes,
-                "layers": layers_json(&model)?,
-            });
+            let doc = TableDoc {
+                source: &a.material,
+                description: &model.description,
+                radius_spread_percent: model.radius_spread_percent,
+                between_layers: &model.between_layers,
+                notes: &model.notes,
+                layers: layers_json(&model)?,
+            };
             println!("{}", serde_json::to_string_pretty(&doc)?);
         } else {
             println!("Table 1 from {}", a.material.display());
@@ -209,19 +244,24 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
         }
         let out = a.out.join(&l.name);
         write_report(&check.report, &out).with_context(|| format!("writing {}", out.display()))?;
-        let mut row = serde_json::to_value(&check)?;
-        row["report"] = serde_json::json!(out.join("report.md"));
-        results.push(row);
+        results.push((check, out.join("report.md")));
     }
-    let all_pass = results.iter().all(|r| r["pass"] == true);
+    let all_pass = results.iter().all(|(c, _)| c.pass);
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&serde_json::json!({
-                "source": a.material, "tolerance": TOLERANCE, "pass": all_pass,
-                "layers": layers_json(&model)?, "check": results,
-            }))?
-        );
+        let doc = CheckDoc {
+            source: &a.material,
+            tolerance: TOLERANCE,
+            pass: all_pass,
+            layers: layers_json(&model)?,
+            check: results
+                .iter()
+                .map(|(check, report)| CheckRow {
+                    check,
+                    report: report.clone(),
+                })
+                .collect(),
+        };
+        println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         print_table(&model);
         println!(
@@ -243,21 +283,20 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
             "error",
             "verification err (°)"
         );
-        for r in &results {
-            let iv = &r["interval_95"];
+        for (r, _) in &results {
             println!(
                 "{:<14} {:>10.2} {:>10.3} {:>10.3} {:>18} {:>8.1}% {:>22.2}  {}",
-                r["layer"].as_str().unwrap_or(""),
-                r["simulated_angle_deg"].as_f64().unwrap_or(f64::NAN),
-                r["table1_surface_energy"].as_f64().unwrap_or(f64::NAN),
-                r["recovered_surface_energy"].as_f64().unwrap_or(f64::NAN),
-                match (iv[0].as_f64(), iv[1].as_f64()) {
-                    (Some(lo), Some(hi)) => format!("[{lo:.3}, {hi:.3}]"),
-                    _ => "–".into(),
+                r.layer,
+                r.simulated_angle_deg,
+                r.table1_surface_energy,
+                r.recovered_surface_energy,
+                match r.interval_95 {
+                    Some([lo, hi]) => format!("[{lo:.3}, {hi:.3}]"),
+                    None => "–".into(),
                 },
-                100.0 * r["signed_error"].as_f64().unwrap_or(f64::NAN),
-                r["verification_error_deg"].as_f64().unwrap_or(f64::NAN),
-                if r["pass"] == true { "pass" } else { "FAIL" }
+                100.0 * r.signed_error,
+                r.verification_error_deg,
+                if r.pass { "pass" } else { "FAIL" }
             );
         }
     }
