@@ -3,7 +3,7 @@
 use anyhow::Context;
 use std::path::PathBuf;
 use subsoil::observe::Event;
-use subsoil::scenario::soil_bin::bed::{Bed, prepared_bed};
+use subsoil::scenario::soil_bin::bed::{Bed, LayerReport, prepared_bed};
 use subsoil::scenario::soil_bin::spec::BinSpec;
 
 #[derive(clap::Args, Debug)]
@@ -67,14 +67,30 @@ pub fn bed_of(a: &BedArgs, spec: &BinSpec, seed: u64) -> anyhow::Result<Bed> {
     Ok(bed)
 }
 
+/// What `subsoil bed --json` prints.
+#[derive(serde::Serialize)]
+struct BedDoc<'a> {
+    preset: &'a str,
+    seed: u64,
+    particles: usize,
+    bed_depth_m: f64,
+    settle_time_s: f64,
+    layers: &'a [LayerReport],
+    path: PathBuf,
+}
+
 pub fn run(a: BedArgs) -> anyhow::Result<()> {
     let (_, bed) = bed_for(&a)?;
     if a.json {
-        let doc = serde_json::json!({
-            "preset": a.preset, "seed": a.seed(), "particles": bed.sim.particles().len(),
-            "bed_depth_m": bed.bed_depth_m, "settle_time_s": bed.settle_time_s, "layers": bed.layers,
-            "path": Bed::cache_path(&a.beds, &bed.spec.name, a.seed()),
-        });
+        let doc = BedDoc {
+            preset: &a.preset,
+            seed: a.seed(),
+            particles: bed.sim.particles().len(),
+            bed_depth_m: bed.bed_depth_m,
+            settle_time_s: bed.settle_time_s,
+            layers: &bed.layers,
+            path: Bed::cache_path(&a.beds, &bed.spec.name, a.seed()),
+        };
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!(

@@ -2,19 +2,23 @@
 
 use super::executor::ExecutorArgs;
 use anyhow::Context;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use subsoil::calibration::anova::{DroppedTerm, FitSummary};
 use subsoil::calibration::cache::RunCache;
 use subsoil::calibration::joint::{JointProgress, JointSpec, calibrate_layer, write_layer_report};
 use subsoil::calibration::layers::MeasuredProfile;
 use subsoil::calibration::pipeline::AngleOfRepose;
-use subsoil::calibration::pipeline::{CalibrationReport, Progress, Stage, calibrate};
+use subsoil::calibration::pipeline::{
+    CalibrationReport, Progress, Solution, Stage, Verification, calibrate,
+};
 use subsoil::calibration::report::write_report;
 use subsoil::calibration::responses::{FunnelAngle, ShearQuantity, ShearResponse};
 use subsoil::calibration::spec::CalibrationSetup;
 use subsoil::calibration::spec::Response;
 use subsoil::scenario::repose::HeapTestSpec;
 use subsoil::scenario::shear_box::ShearBoxSpec;
-use subsoil::soil::SoilModel;
+use subsoil::soil::{SoilModel, SoilParameter};
 
 /// The funnel settings of `calibrate` when `--funnel` is not given.
 pub const DEFAULT_FUNNEL: &str = "calibration/funnel.json";
@@ -156,34 +160,120 @@ pub fn show_progress(pb: &indicatif::ProgressBar, layer: &str, p: &Progress) {
     pb.set_message(format!("{layer}: {stage} ({} cached)", p.cached));
 }
 
+/// What `subsoil calibrate --json` prints for a one-layer calibration file.
+#[derive(serde::Serialize)]
+pub struct Summary<'a> {
+    layer: &'a str,
+    source: &'a str,
+    measured_angle_deg: f64,
+    measured_placeholder: bool,
+    design: &'a str,
+    particle_radius_mm: f64,
+    calibrated: &'a BTreeMap<String, f64>,
+    solution: &'a Solution,
+    anova: AnovaSummary<'a>,
+    verification: &'a Verification,
+    runs_evaluated: usize,
+    runs_cached: usize,
+    warnings: &'a [String],
+    out: &'a Path,
+}
+
+/// The model and its ANOVA in [`Summary`].
+#[derive(serde::Serialize)]
+struct AnovaSummary<'a> {
+    model_kind: &'a str,
+    model_f: Option<f64>,
+    model_p: Option<f64>,
+    lack_of_fit_p: Option<f64>,
+    summary: &'a FitSummary,
+    terms: Vec<TermRow<'a>>,
+    dropped: &'a [DroppedTerm],
+}
+
+/// One model term in [`AnovaSummary`].
+#[derive(serde::Serialize)]
+struct TermRow<'a> {
+    name: &'a str,
+    coefficient: f64,
+    p: Option<f64>,
+}
+
 /// The `--json` summary of a report.
-pub fn summary_json(r: &CalibrationReport, out: &Path) -> serde_json::Value {
-    serde_json::json!({
-        "layer": r.layer,
-        "source": r.source,
-        "measured_angle_deg": r.measured_angle_deg,
-        "measured_placeholder": r.measured_placeholder,
-        "design": r.design,
-        "particle_radius_mm": r.particle_radius_mm,
-        "calibrated": r.solution.values,
-        "solution": r.solution,
-        "anova": {
-            "model_kind": r.model_kind,
-            "model_f": r.anova.model.f,
-            "model_p": r.anova.model.p,
-            "lack_of_fit_p": r.anova.lack_of_fit.as_ref().and_then(|l| l.p),
-            "summary": r.anova.summary,
-            "terms": r.anova.terms.iter().map(|t| serde_json::json!({
-                "name": t.name, "coefficient": t.coefficient, "p": t.p
-            })).collect::<Vec<_>>(),
-            "dropped": r.dropped,
+pub fn summary_json<'a>(r: &'a CalibrationReport, out: &'a Path) -> Summary<'a> {
+    Summary {
+        layer: &r.layer,
+        source: &r.source,
+        measured_angle_deg: r.measured_angle_deg,
+        measured_placeholder: r.measured_placeholder,
+        design: &r.design,
+        particle_radius_mm: r.particle_radius_mm,
+        calibrated: &r.solution.values,
+        solution: &r.solution,
+        anova: AnovaSummary {
+            model_kind: &r.model_kind,
+            model_f: r.anova.model.f,
+            model_p: r.anova.model.p,
+            lack_of_fit_p: r.anova.lack_of_fit.as_ref().and_then(|l| l.p),
+            summary: &r.anova.summary,
+            terms: r
+                .anova
+                .terms
+                .iter()
+                .map(|t| TermRow {
+                    name: &t.name,
+                    coefficient: t.coefficient,
+                    p: t.p,
+                })
+                .collect(),
+            dropped: &r.dropped,
         },
-        "verification": r.verification,
-        "runs_evaluated": r.runs_evaluated,
-        "runs_cached": r.runs_cached,
-        "warnings": r.warnings,
-        "out": out,
-    })
+        verification: &r.verification,
+        runs_evaluated: r.runs_evaluated,
+        runs_cached: r.runs_cached,
+        warnings: &r.warnings,
+        out,
+    }
+}
+
+/// What `subsoil calibrate --json` prints for a profile or joint file: each layer's row
+/// ([`ProfileRow`] or [`JointRow`]) and the material file written.
+#[derive(serde::Serialize)]
+struct LayersDoc<'a, R> {
+    layers: &'a [R],
+    soil: &'a Path,
+}
+
+/// One layer of a measured profile in [`LayersDoc`]: its calibration, or why it failed.
+#[derive(serde::Serialize)]
+#[serde(untagged)]
+enum ProfileRow<'a> {
+    Calibrated {
+        layer: &'a str,
+        factor: SoilParameter,
+        value: f64,
+        interval_95: Option<[f64; 2]>,
+        in_range: bool,
+        measured_mean: f64,
+        verification_mean: f64,
+        report: PathBuf,
+    },
+    Failed {
+        layer: &'a str,
+        error: String,
+    },
+}
+
+/// One layer of a joint calibration in [`LayersDoc`].
+#[derive(serde::Serialize)]
+struct JointRow<'a> {
+    layer: &'a str,
+    factors: Vec<SoilParameter>,
+    values: Vec<f64>,
+    intervals_95: Vec<Option<[f64; 2]>>,
+    correlation: Option<f64>,
+    in_range: bool,
+    report: PathBuf,
 }
 
 /// Runs one calibration on the virtual test its response names.
@@ -242,7 +332,10 @@ fn run_profile(
                     profile.factor
                 ));
                 failed.push(name.clone());
-                rows.push(serde_json::json!({ "layer": name, "error": format!("{e:#}") }));
+                rows.push(ProfileRow::Failed {
+                    layer: name,
+                    error: format!("{e:#}"),
+                });
                 continue;
             }
         };
@@ -256,13 +349,16 @@ fn run_profile(
             .with_context(|| format!("layer {name}: the solution has no {}", profile.factor))?;
         let layer = calibrated.layer_index(name)?;
         calibrated.set_parameter(layer, profile.factor, value);
-        rows.push(serde_json::json!({
-            "layer": name, "factor": profile.factor, "value": value,
-            "interval_95": report.solution.interval_95, "in_range": report.solution.in_range,
-            "measured_mean": report.measured_angle_deg,
-            "verification_mean": report.verification.mean_deg,
-            "report": dir.join("report.md"),
-        }));
+        rows.push(ProfileRow::Calibrated {
+            layer: name,
+            factor: profile.factor,
+            value,
+            interval_95: report.solution.interval_95,
+            in_range: report.solution.in_range,
+            measured_mean: report.measured_angle_deg,
+            verification_mean: report.verification.mean_deg,
+            report: dir.join("report.md"),
+        });
         if !a.json {
             let iv = report
                 .solution
@@ -288,7 +384,10 @@ fn run_profile(
     let soil_path = out.join("soil.json");
     calibrated.save(&soil_path)?;
     if a.json {
-        let doc = serde_json::json!({ "layers": rows, "soil": soil_path });
+        let doc = LayersDoc {
+            layers: &rows,
+            soil: &soil_path,
+        };
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!(
@@ -381,11 +480,15 @@ fn run_joint(a: &CalibrateArgs, spec: &JointSpec, model: &SoilModel) -> anyhow::
                 eprintln!("warning ({name}): {w}");
             }
         }
-        rows.push(serde_json::json!({
-            "layer": name, "factors": r.factors, "values": r.values,
-            "intervals_95": r.intervals_95, "correlation": r.correlation,
-            "in_range": r.in_range, "report": dir.join("report.md"),
-        }));
+        rows.push(JointRow {
+            layer: name,
+            factors: r.factors,
+            values: r.values,
+            intervals_95: r.intervals_95,
+            correlation: r.correlation,
+            in_range: r.in_range,
+            report: dir.join("report.md"),
+        });
     }
     calibrated.description = format!(
         "{} — {} calibrated by subsoil from {}",
@@ -400,7 +503,10 @@ fn run_joint(a: &CalibrateArgs, spec: &JointSpec, model: &SoilModel) -> anyhow::
     let soil_path = out.join("soil.json");
     calibrated.save(&soil_path)?;
     if a.json {
-        let doc = serde_json::json!({ "layers": rows, "soil": soil_path });
+        let doc = LayersDoc {
+            layers: &rows,
+            soil: &soil_path,
+        };
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!("calibrated material file: {}", soil_path.display());

@@ -2,7 +2,7 @@
 //! (`docs/draft_model.md`), by speed and component, with the c, φ errors propagated.
 
 use anyhow::Context;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use subsoil::design::{Design, layout, load_design};
 use subsoil::soil::strength::{SoilStrength, Spread};
 use subsoil::soil::tool_force::{
@@ -43,6 +43,42 @@ fn totals(f: &SubsoilerForce) -> Vec<f64> {
         f.foot_only_vertical_n,
         f.superposed_vertical_n,
     ]
+}
+
+/// What `subsoil draft-model --json` prints.
+#[derive(serde::Serialize)]
+struct DraftModelDoc<'a> {
+    design: &'a Path,
+    name: &'a str,
+    strength_file: &'a Path,
+    strength: &'a SoilStrength,
+    tool: &'a Subsoiler,
+    monte_carlo: MonteCarloDoc,
+    bin_width_mm: Option<f64>,
+    speeds: Vec<SpeedRow<'a>>,
+}
+
+/// The Monte Carlo settings in `subsoil draft-model --json`.
+#[derive(serde::Serialize)]
+struct MonteCarloDoc {
+    samples: usize,
+    seed: u64,
+    /// The outputs followed, in the order of [`totals`].
+    outputs: [&'static str; 4],
+}
+
+/// One speed of `subsoil draft-model --json`.
+#[derive(serde::Serialize)]
+struct SpeedRow<'a> {
+    speed_kmh: f64,
+    forces: &'a SubsoilerForce,
+    foot_only_draft_n: Spread,
+    superposed_draft_n: Spread,
+    foot_only_vertical_n: Spread,
+    superposed_vertical_n: Spread,
+    superposed_draft_at_c_minus_plus_se_n: [f64; 2],
+    superposed_draft_at_phi_minus_plus_se_n: [f64; 2],
+    confined_foot: Option<&'a ElementForce>,
 }
 
 pub fn run(a: DraftModelArgs) -> anyhow::Result<()> {
@@ -114,27 +150,38 @@ pub fn run(a: DraftModelArgs) -> anyhow::Result<()> {
     }
 
     if a.json {
-        let doc = serde_json::json!({
-            "design": a.design,
-            "name": design.name(),
-            "strength_file": a.strength,
-            "strength": strength,
-            "tool": tool,
-            "monte_carlo": { "samples": a.samples, "seed": a.seed,
-                "outputs": ["foot_only_draft_n", "superposed_draft_n", "foot_only_vertical_n", "superposed_vertical_n"] },
-            "bin_width_mm": a.bin_width_mm,
-            "speeds": rows.iter().map(|(kmh, f, mc, sens, confined)| serde_json::json!({
-                "speed_kmh": kmh,
-                "forces": f,
-                "foot_only_draft_n": mc[0],
-                "superposed_draft_n": mc[1],
-                "foot_only_vertical_n": mc[2],
-                "superposed_vertical_n": mc[3],
-                "superposed_draft_at_c_minus_plus_se_n": [sens[0], sens[1]],
-                "superposed_draft_at_phi_minus_plus_se_n": [sens[2], sens[3]],
-                "confined_foot": confined,
-            })).collect::<Vec<_>>(),
-        });
+        let doc = DraftModelDoc {
+            design: &a.design,
+            name: design.name(),
+            strength_file: &a.strength,
+            strength: &strength,
+            tool: &tool,
+            monte_carlo: MonteCarloDoc {
+                samples: a.samples,
+                seed: a.seed,
+                outputs: [
+                    "foot_only_draft_n",
+                    "superposed_draft_n",
+                    "foot_only_vertical_n",
+                    "superposed_vertical_n",
+                ],
+            },
+            bin_width_mm: a.bin_width_mm,
+            speeds: rows
+                .iter()
+                .map(|(kmh, f, mc, sens, confined)| SpeedRow {
+                    speed_kmh: *kmh,
+                    forces: f,
+                    foot_only_draft_n: mc[0],
+                    superposed_draft_n: mc[1],
+                    foot_only_vertical_n: mc[2],
+                    superposed_vertical_n: mc[3],
+                    superposed_draft_at_c_minus_plus_se_n: [sens[0], sens[1]],
+                    superposed_draft_at_phi_minus_plus_se_n: [sens[2], sens[3]],
+                    confined_foot: confined.as_ref(),
+                })
+                .collect(),
+        };
         println!("{}", serde_json::to_string_pretty(&doc)?);
         return Ok(());
     }

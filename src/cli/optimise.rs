@@ -2,12 +2,14 @@
 
 use super::executor::ExecutorArgs;
 use anyhow::Context;
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use subsoil::observe::Event;
 use subsoil::scenario::soil_bin::tool_pass::PassEvent;
 use subsoil::search::design_search::{
-    DesignSearch, SearchEvent, SearchOutcome, SearchPaths, run_design_search_on,
+    DesignSearch, EvaluatedDesign, SearchEvent, SearchOutcome, SearchPaths, run_design_search_on,
 };
+use subsoil::search::surrogate::StopReason;
 
 #[derive(clap::Args, Debug)]
 pub struct OptimiseArgs {
@@ -101,46 +103,91 @@ pub fn run(a: OptimiseArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn json_doc(o: &SearchOutcome) -> serde_json::Value {
-    let mut best = serde_json::Map::new();
-    for (k, v) in &o.best.variables {
-        best.insert(k.clone(), (*v).into());
+/// What `subsoil optimise --json` prints.
+#[derive(serde::Serialize)]
+struct OptimiseDoc<'a> {
+    name: &'a str,
+    preset: &'a str,
+    speeds_kmh: &'a [f64],
+    best: BestDoc<'a>,
+    best_observed: &'a EvaluatedDesign,
+    base: &'a EvaluatedDesign,
+    baselines: BTreeMap<&'a str, BaselineDoc>,
+    noise_sd_n: Option<f64>,
+    advantage_over_base_n: f64,
+    advantage_exceeds_noise: Option<bool>,
+    evaluations: usize,
+    new_evaluations: usize,
+    stop: StopReason,
+    best_design: &'a Path,
+    wall_s: f64,
+}
+
+/// The answer in `subsoil optimise --json`: its design variables (by name, beside the other
+/// keys; no variable name is one of them), results and the surrogate's prediction.
+#[derive(serde::Serialize)]
+struct BestDoc<'a> {
+    #[serde(flatten)]
+    variables: &'a BTreeMap<String, f64>,
+    draft_n: f64,
+    draft_sd_n: f64,
+    d: f64,
+    q: f64,
+    objective_n: f64,
+    predicted_objective_n: f64,
+}
+
+/// One baseline in `subsoil optimise --json`.
+#[derive(serde::Serialize)]
+struct BaselineDoc {
+    draft_n: f64,
+    d: f64,
+    q: f64,
+    objective_n: f64,
+}
+
+fn json_doc(o: &SearchOutcome) -> OptimiseDoc<'_> {
+    OptimiseDoc {
+        name: &o.name,
+        preset: &o.preset,
+        speeds_kmh: &o.speeds_kmh,
+        best: BestDoc {
+            variables: &o.best.variables,
+            draft_n: o.best.draft_n,
+            draft_sd_n: o.best.draft_sd_n,
+            d: o.best.d,
+            q: o.best.q,
+            objective_n: o.best.objective_n,
+            predicted_objective_n: o.predicted_objective_n,
+        },
+        best_observed: &o.best_observed,
+        base: &o.base,
+        baselines: o
+            .baselines
+            .iter()
+            .map(|(k, b)| {
+                let row = BaselineDoc {
+                    draft_n: b.draft_n,
+                    d: b.d,
+                    q: b.q,
+                    objective_n: b.objective_n,
+                };
+                (k.as_str(), row)
+            })
+            .collect(),
+        noise_sd_n: o.noise_sd_n,
+        advantage_over_base_n: o.advantage_over_base_n,
+        advantage_exceeds_noise: o.advantage_exceeds_noise,
+        evaluations: o.evaluations,
+        new_evaluations: o.new_evaluations,
+        stop: o.stop,
+        best_design: &o.best_design_path,
+        wall_s: o.wall_s,
     }
-    best.insert("draft_n".into(), o.best.draft_n.into());
-    best.insert("draft_sd_n".into(), o.best.draft_sd_n.into());
-    best.insert("d".into(), o.best.d.into());
-    best.insert("q".into(), o.best.q.into());
-    best.insert("objective_n".into(), o.best.objective_n.into());
-    best.insert(
-        "predicted_objective_n".into(),
-        o.predicted_objective_n.into(),
-    );
-    let baselines: serde_json::Map<String, serde_json::Value> = o
-        .baselines
-        .iter()
-        .map(|(k, b)| (k.clone(), serde_json::json!({ "draft_n": b.draft_n, "d": b.d, "q": b.q, "objective_n": b.objective_n })))
-        .collect();
-    serde_json::json!({
-        "name": o.name,
-        "preset": o.preset,
-        "speeds_kmh": o.speeds_kmh,
-        "best": best,
-        "best_observed": o.best_observed,
-        "base": o.base,
-        "baselines": baselines,
-        "noise_sd_n": o.noise_sd_n,
-        "advantage_over_base_n": o.advantage_over_base_n,
-        "advantage_exceeds_noise": o.advantage_exceeds_noise,
-        "evaluations": o.evaluations,
-        "new_evaluations": o.new_evaluations,
-        "stop": o.stop,
-        "best_design": o.best_design_path,
-        "wall_s": o.wall_s,
-    })
 }
 
 fn print_outcome(o: &SearchOutcome) {
-    let vars = |e: &subsoil::search::design_search::EvaluatedDesign| {
+    let vars = |e: &EvaluatedDesign| {
         o.variables
             .iter()
             .map(|n| format!("{n} {:.3}", e.variables.get(n).copied().unwrap_or(f64::NAN)))

@@ -5,10 +5,14 @@ use anyhow::Context;
 use std::path::{Path, PathBuf};
 use subsoil::io::vtk::{DataArray, write_mesh_vtp, write_points_vtp};
 use subsoil::io::write_atomic;
-use subsoil::scenario::repose::foreign::{ForeignHeapResult, measure_funnel_heap, read_particles};
+use subsoil::scenario::feed::FeedReport;
+use subsoil::scenario::repose::foreign::{
+    ForeignFormat, ForeignHeapResult, measure_funnel_heap, read_particles,
+};
 use subsoil::scenario::repose::silhouette::{Heap, plot_profile};
 use subsoil::scenario::repose::{
-    FillMode, HeapTest, HeapTestResult, HeapTestSpec, Progress, TestKind, summarise,
+    FillMode, HeapTest, HeapTestResult, HeapTestSpec, Outcome, Progress, SeedSummary, TestKind,
+    summarise,
 };
 use subsoil::soil::SoilModel;
 
@@ -78,6 +82,116 @@ pub struct ReposeArgs {
     /// With --measure: the other code's run did not come to rest (no arch is called).
     #[arg(long, requires = "measure")]
     unsettled: bool,
+}
+
+/// What `subsoil repose` writes to `summary.json` (and prints with --json).
+#[derive(serde::Serialize)]
+struct ReposeDoc<'a> {
+    test: &'static str,
+    layer: &'a str,
+    spec: String,
+    summary: &'a SeedSummary,
+    runs: Vec<RunRow<'a>>,
+    out: String,
+}
+
+/// One seed's run in [`ReposeDoc`].
+#[derive(serde::Serialize)]
+struct RunRow<'a> {
+    seed: u64,
+    outcome: Outcome,
+    angle_deg: f64,
+    spread_deg: f64,
+    atan_height_over_foot_deg: f64,
+    heap_height_diameters: f64,
+    foot_radius_diameters: f64,
+    top_half_width_diameters: f64,
+    particles: usize,
+    particles_in_heap: usize,
+    particles_in_funnel: usize,
+    settled: bool,
+    feed: &'a FeedReport,
+    sim_time_s: f64,
+    wall_s: f64,
+    warnings: &'a [String],
+}
+
+impl<'a> RunRow<'a> {
+    fn of(r: &'a HeapTestResult) -> Self {
+        RunRow {
+            seed: r.seed,
+            outcome: r.outcome,
+            angle_deg: r.angle_deg,
+            spread_deg: r.spread_deg,
+            atan_height_over_foot_deg: r.atan_height_over_foot_deg,
+            heap_height_diameters: r.heap_height_diameters,
+            foot_radius_diameters: r.foot_radius_diameters,
+            top_half_width_diameters: r.top_half_width_diameters,
+            particles: r.particles,
+            particles_in_heap: r.particles_in_heap,
+            particles_in_funnel: r.particles_in_funnel,
+            settled: r.settled,
+            feed: &r.feed,
+            sim_time_s: r.sim_time_s,
+            wall_s: r.wall_s,
+            warnings: &r.warnings,
+        }
+    }
+}
+
+/// What `subsoil repose --measure --json` prints.
+#[derive(serde::Serialize)]
+struct MeasuredDoc<'a> {
+    test: &'static str,
+    layer: &'a str,
+    spec: String,
+    measured_file: String,
+    format: ForeignFormat,
+    runs: [MeasuredRow<'a>; 1],
+    out: Option<String>,
+}
+
+/// The measured heap in [`MeasuredDoc`].
+#[derive(serde::Serialize)]
+struct MeasuredRow<'a> {
+    /// Always `None` (`null`): the heap was poured by another code.
+    seed: Option<u64>,
+    outcome: Outcome,
+    angle_deg: f64,
+    spread_deg: f64,
+    atan_height_over_foot_deg: f64,
+    heap_height_diameters: f64,
+    foot_radius_diameters: f64,
+    top_half_width_diameters: f64,
+    particles: usize,
+    particles_in_heap: usize,
+    particles_in_funnel: usize,
+    particles_below_plate: usize,
+    settled: bool,
+    heap_reaches_orifice: bool,
+    warnings: &'a [String],
+}
+
+impl<'a> MeasuredRow<'a> {
+    fn of(r: &'a ForeignHeapResult) -> Self {
+        MeasuredRow {
+            seed: None,
+            outcome: r.outcome,
+            angle_deg: r.angle_deg,
+            spread_deg: r.spread_deg,
+            atan_height_over_foot_deg: r.atan_height_over_foot_deg,
+            heap_height_diameters: r.heap_height_diameters,
+            foot_radius_diameters: r.foot_radius_diameters,
+            top_half_width_diameters: r.top_half_width_diameters,
+            particles: r.particles,
+            particles_in_heap: r.particles_in_heap,
+            particles_in_funnel: r.particles_in_funnel,
+            particles_below_plate: r.particles_below_plate,
+            settled: r.settled,
+            heap_reaches_orifice: r.heap_reaches_orifice,
+            warnings: &r.warnings,
+        }
+    }
 }
 
 pub fn run(a: ReposeArgs) -> anyhow::Result<()> {
@@ -165,24 +279,14 @@ pub fn run(a: ReposeArgs) -> anyhow::Result<()> {
         results.push(result);
     }
     let summary = summarise(&results);
-    let doc = serde_json::json!({
-        "test": kind.as_str(),
-        "layer": a.layer,
-        "spec": spec_path.display().to_string(),
-        "summary": summary,
-        "runs": results.iter().map(|r| serde_json::json!({
-            "seed": r.seed, "outcome": r.outcome, "angle_deg": r.angle_deg,
-            "spread_deg": r.spread_deg, "atan_height_over_foot_deg": r.atan_height_over_foot_deg,
-            "heap_height_diameters": r.heap_height_diameters,
-            "foot_radius_diameters": r.foot_radius_diameters,
-            "top_half_width_diameters": r.top_half_width_diameters,
-            "particles": r.particles, "particles_in_heap": r.particles_in_heap,
-            "particles_in_funnel": r.particles_in_funnel, "settled": r.settled,
-            "feed": r.feed, "sim_time_s": r.sim_time_s, "wall_s": r.wall_s,
-            "warnings": r.warnings,
-        })).collect::<Vec<_>>(),
-        "out": out.display().to_string(),
-    });
+    let doc = ReposeDoc {
+        test: kind.as_str(),
+        layer: &a.layer,
+        spec: spec_path.display().to_string(),
+        summary: &summary,
+        runs: results.iter().map(RunRow::of).collect(),
+        out: out.display().to_string(),
+    };
     let summary_path = out.join("summary.json");
     write_atomic(
         &summary_path,
@@ -226,25 +330,15 @@ fn measure(
     for w in &r.warnings {
         eprintln!("warning: {w}");
     }
-    let doc = serde_json::json!({
-        "test": "funnel",
-        "layer": a.layer,
-        "spec": spec_path.display().to_string(),
-        "measured_file": file.display().to_string(),
-        "format": r.format,
-        "runs": [serde_json::json!({
-            "seed": null, "outcome": r.outcome, "angle_deg": r.angle_deg,
-            "spread_deg": r.spread_deg, "atan_height_over_foot_deg": r.atan_height_over_foot_deg,
-            "heap_height_diameters": r.heap_height_diameters,
-            "foot_radius_diameters": r.foot_radius_diameters,
-            "top_half_width_diameters": r.top_half_width_diameters,
-            "particles": r.particles, "particles_in_heap": r.particles_in_heap,
-            "particles_in_funnel": r.particles_in_funnel,
-            "particles_below_plate": r.particles_below_plate, "settled": r.settled,
-            "heap_reaches_orifice": r.heap_reaches_orifice, "warnings": r.warnings,
-        })],
-        "out": a.out.as_ref().map(|o| o.display().to_string()),
-    });
+    let doc = MeasuredDoc {
+        test: "funnel",
+        layer: &a.layer,
+        spec: spec_path.display().to_string(),
+        measured_file: file.display().to_string(),
+        format: r.format,
+        runs: [MeasuredRow::of(&r)],
+        out: a.out.as_ref().map(|o| o.display().to_string()),
+    };
     if let Some(out) = &a.out {
         write_measured(out, spec, &r)?;
     }

@@ -32,6 +32,27 @@ pub struct ShearArgs {
     json: bool,
 }
 
+/// What `subsoil shear --json` prints: the summary of the test.
+#[derive(serde::Serialize)]
+struct ShearDoc<'a> {
+    layer: &'a str,
+    particle_radius_mm: f64,
+    cohesion_kpa: f64,
+    cohesion_se_kpa: f64,
+    cohesion_ci95_kpa: (f64, f64),
+    friction_angle_deg: f64,
+    friction_angle_se_deg: f64,
+    friction_angle_ci95_deg: (f64, f64),
+    r_squared: f64,
+    residual_cohesion_kpa: f64,
+    residual_friction_angle_deg: f64,
+    particles: usize,
+    escaped: usize,
+    wall_s: f64,
+    warnings: &'a [String],
+    out: String,
+}
+
 pub fn run(a: ShearArgs) -> anyhow::Result<()> {
     super::note_source(&a.material);
     let model = SoilModel::load(&a.material)?;
@@ -84,24 +105,24 @@ pub fn run(a: ShearArgs) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", json_path.display()))?;
 
     if a.json {
-        let summary = serde_json::json!({
-            "layer": result.layer,
-            "particle_radius_mm": result.particle_radius_m * 1e3,
-            "cohesion_kpa": result.cohesion_kpa,
-            "cohesion_se_kpa": result.cohesion_se_kpa,
-            "cohesion_ci95_kpa": result.cohesion_ci95_kpa,
-            "friction_angle_deg": result.friction_angle_deg,
-            "friction_angle_se_deg": result.friction_angle_se_deg,
-            "friction_angle_ci95_deg": result.friction_angle_ci95_deg,
-            "r_squared": result.r_squared,
-            "residual_cohesion_kpa": result.residual_fit.cohesion_kpa,
-            "residual_friction_angle_deg": result.residual_fit.friction_angle_deg,
-            "particles": result.particles,
-            "escaped": result.escaped,
-            "wall_s": result.wall_s,
-            "warnings": result.warnings,
-            "out": out.display().to_string(),
-        });
+        let summary = ShearDoc {
+            layer: &result.layer,
+            particle_radius_mm: result.particle_radius_m * 1e3,
+            cohesion_kpa: result.cohesion_kpa,
+            cohesion_se_kpa: result.cohesion_se_kpa,
+            cohesion_ci95_kpa: result.cohesion_ci95_kpa,
+            friction_angle_deg: result.friction_angle_deg,
+            friction_angle_se_deg: result.friction_angle_se_deg,
+            friction_angle_ci95_deg: result.friction_angle_ci95_deg,
+            r_squared: result.r_squared,
+            residual_cohesion_kpa: result.residual_fit.cohesion_kpa,
+            residual_friction_angle_deg: result.residual_fit.friction_angle_deg,
+            particles: result.particles,
+            escaped: result.escaped,
+            wall_s: result.wall_s,
+            warnings: &result.warnings,
+            out: out.display().to_string(),
+        };
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         println!(

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use subsoil::io::plot::{Series, line_chart};
 use subsoil::scenario::soil_bin::outputs::read_case;
 use subsoil::scenario::soil_bin::paired::paired_differences;
@@ -68,6 +68,13 @@ fn row(name: &str, r: &TillResult) -> String {
     line
 }
 
+/// One case of `subsoil steady --json`: its folder and summary.
+#[derive(serde::Serialize)]
+struct SteadyRow<'a> {
+    case: &'a Path,
+    summary: &'a TillResult,
+}
+
 pub fn run(a: SteadyArgs) -> anyhow::Result<()> {
     let mut cases = Vec::new();
     for dir in &a.cases {
@@ -107,9 +114,12 @@ pub fn run(a: SteadyArgs) -> anyhow::Result<()> {
         )?;
     }
     if a.json {
-        let doc: Vec<serde_json::Value> = cases
+        let doc: Vec<SteadyRow> = cases
             .iter()
-            .map(|(_, dir, r, _)| serde_json::json!({ "case": dir, "summary": r }))
+            .map(|(_, dir, r, _)| SteadyRow {
+                case: dir,
+                summary: r,
+            })
             .collect();
         println!("{}", serde_json::to_string_pretty(&doc)?);
         return Ok(());

@@ -489,6 +489,14 @@ fn unresolved_features(designs: &[(PathBuf, Design)], spec: &BedSpec) -> Vec<(St
         .collect()
 }
 
+/// What `subsoil compare --json` prints.
+#[derive(serde::Serialize)]
+struct CompareDoc<'a> {
+    preset: &'a str,
+    cases: &'a [TillResult],
+    wall_s: f64,
+}
+
 /// Writes the comparison of `cases` into `root` and prints it (or, with `--json`, the cases).
 fn report_comparison(
     a: &CompareArgs,
@@ -504,7 +512,11 @@ fn report_comparison(
         root, preset, cases, series, unresolved,
     )?;
     if a.bed.json {
-        let doc = serde_json::json!({ "preset": preset, "cases": cases, "wall_s": wall_s });
+        let doc = CompareDoc {
+            preset,
+            cases,
+            wall_s,
+        };
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!(

@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use std::path::PathBuf;
+use subsoil::verification::CaseResult;
 
 #[derive(clap::Args, Debug)]
 pub struct VerifyArgs {
@@ -11,6 +12,14 @@ pub struct VerifyArgs {
     /// Where to write the CSV table.
     #[arg(long, default_value = "results/verification.csv")]
     csv: PathBuf,
+}
+
+/// What `subsoil verify --json` prints.
+#[derive(serde::Serialize)]
+struct VerifyDoc<'a> {
+    passed: usize,
+    total: usize,
+    cases: &'a [CaseResult],
 }
 
 pub fn run(a: VerifyArgs) -> anyhow::Result<()> {
@@ -26,7 +35,11 @@ pub fn run(a: VerifyArgs) -> anyhow::Result<()> {
     w.flush()?;
     let passed = cases.iter().filter(|c| c.pass).count();
     if a.json {
-        let doc = serde_json::json!({ "passed": passed, "total": cases.len(), "cases": cases });
+        let doc = VerifyDoc {
+            passed,
+            total: cases.len(),
+            cases: &cases,
+        };
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!(
