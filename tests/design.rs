@@ -69,6 +69,42 @@ fn shipped_designs_mesh_closed_outward_and_small() {
     assert_eq!(load("cbsa.json").name(), "CBSA");
 }
 
+#[test]
+fn positive_controls_are_css_with_one_dimension_changed() {
+    // designs/controls/ (docs/validation.md#positive-controls): each file is CSS but for its
+    // name, note and the one value its name says, and meshes clean.
+    let css: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(design_path("css.json")).unwrap()).unwrap();
+    let mut seen = 0;
+    for (file, path, value) in [
+        ("css-depth-250.json", "/working_depth_mm", 250.0),
+        ("css-depth-300.json", "/working_depth_mm", 300.0),
+        ("css-depth-400.json", "/working_depth_mm", 400.0),
+        ("css-width-120.json", "/tine/width_mm", 120.0),
+        ("css-width-200.json", "/tine/width_mm", 200.0),
+        ("css-lift-17.json", "/tine/lift_angle_deg", 17.0),
+        ("css-lift-29.json", "/tine/lift_angle_deg", 29.0),
+    ] {
+        let full = design_path("controls").join(file);
+        let mut d: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&full).unwrap()).unwrap();
+        assert_eq!(
+            d.pointer(path).and_then(|v| v.as_f64()),
+            Some(value),
+            "{file}"
+        );
+        *d.pointer_mut(path).unwrap() = css.pointer(path).unwrap().clone();
+        d["name"] = css["name"].clone();
+        d["note"] = css["note"].clone();
+        assert_eq!(d, css, "{file} differs from CSS elsewhere");
+        let design = load_design(&full).expect("control loads");
+        assert_clean(&build_mesh(&design).expect("mesh"), file);
+        seen += 1;
+    }
+    let files = std::fs::read_dir(design_path("controls")).unwrap().count();
+    assert_eq!(files, seen, "every control file is checked");
+}
+
 /// Blunt edge (bevel 0): shank volume = side area × thickness − grooves, tine = prism.
 fn analytic_volume(d: &Design) -> f64 {
     let p = parametric(d);

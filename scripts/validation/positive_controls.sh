@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Positive controls (issue 36 §5, docs/validation.md): CSS at 5 km/h with its working depth
-# (250/300/350/400 mm), tine width (120/160/200 mm) and lift angle (15/23/30°) varied one at a
+# (250/300/350/400 mm), tine width (120/160/200 mm) and lift angle (17/23/29°) varied one at a
 # time, all on one bed of the preset, paired record by record. Each pass checkpoints and is
 # reused once finished (the result cache of passes), so the script resumes where it stopped.
 # Usage: scripts/validation/positive_controls.sh [bin-file preset]
