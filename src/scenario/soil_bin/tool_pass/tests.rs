@@ -1,0 +1,123 @@
+//! Unit tests of the pass's records and statistics.
+
+use super::*;
+
+/// A result with the given draft and standard error, plausible elsewhere (for tests that
+/// need results without running a pass).
+pub(crate) fn example(design: &str, speed_kmh: f64, draft_n: f64, se_n: f64) -> TillResult {
+    TillResult {
+        design: design.into(),
+        speed_kmh,
+        draft_n,
+        draft_sd_n: 10.0 * se_n,
+        draft_se_n: Some(se_n),
+        draft_se_df: Some(9.0),
+        draft_se_conservative: Some(false),
+        vertical_n: -0.2 * draft_n,
+        vertical_se_n: Some(0.5 * se_n),
+        side_n: 0.0,
+        window_s: [0.3, 0.9],
+        d: 0.55,
+        q: 0.1,
+        w: 0.35,
+        at_mm2: 160_000.0,
+        ad_mm2: 90_000.0,
+        ae_mm2: 16_000.0,
+        ap_mm2: 50_000.0,
+        apd_mm2: 17_000.0,
+        preset: "quick".into(),
+        seed: 1,
+        particles: 23_146,
+        steps: 20_000,
+        sim_time_s: 1.0,
+        wall_s: 30.0,
+        inputs: PassKey("0123456789abcdef".into()),
+        parts: None,
+        // Steady over 600 mm of the window (reports mark only the passes that are not).
+        steadiness: Some(Steadiness {
+            steady: true,
+            from_travel_mm: 200.0,
+            to_travel_mm: 800.0,
+            mean_n: draft_n,
+            se_n,
+            slope_n_per_100mm: 0.0,
+            slope_half_width_n_per_100mm: 0.01 * draft_n,
+            limit_n_per_100mm: 0.02 * draft_n,
+            records: 60,
+            first_record: 0,
+            end_record: 60,
+        }),
+        ended_by: Some(PassEnd::TravelLimit),
+    }
+}
+
+/// Records every 0.01 s over 1 s: draft `1000 + AR(1) noise`, vertical −200 N ± noise.
+pub(crate) fn records(seed: u64) -> Vec<ForceSample> {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let e = Normal::new(0.0, 40.0).unwrap();
+    let mut v = 0.0;
+    (1..=100)
+        .map(|i| {
+            v = 0.7 * v + e.sample(&mut rng);
+            ForceSample {
+                t_s: i as f64 * 0.01,
+                force_n: [-(1000.0 + v), 3.0, -200.0 + 0.3 * v],
+                torque_nm: [0.0, 50.0, 0.0],
+                tool_x_m: i as f64 * 0.01,
+                awake_fraction: 1.0,
+                part_force_n: None,
+            }
+        })
+        .collect()
+}
+
+/// A pass at 1 m/s immersed from 0.1 s to 0.9 s: draft records every 10 mm of travel.
+fn pass_records(draft: impl Fn(f64) -> f64) -> (Kinematics, Vec<ForceSample>) {
+    let k = Kinematics {
+        speed: 1.0,
+        start_shift: Vec3::zeros(),
+        length_x: 0.05,
+        half_width: 0.05,
+        times: PassTimes {
+            immersed_s: 0.1,
+            end_s: 0.9,
+            start_tip_x_m: -0.05,
+        },
+    };
+    let samples = records(9)
+        .into_iter()
+        .take(90)
+        .map(|mut r| {
+            let travel = k.times.travel(&r);
+            r.force_n[0] = -(draft(travel) + 0.1 * (r.force_n[0] + 1000.0));
+            r
+        })
+        .collect();
+    (k, samples)
+}
+
+#[test]
+fn a_pass_run_until_steady_stops_only_when_steady_with_a_small_enough_error() {
+    let rule = SteadyRule::default();
+    let (k, flat) = pass_records(|_| 2000.0);
+    // Flat at 2000 N with noise of a few newtons: steady, its SE well under 2 %.
+    assert!(steady_enough(&k, &rule, 0.02, &flat).unwrap());
+    // The same records asked for an SE of 0.001 % of the mean: go on.
+    assert!(!steady_enough(&k, &rule, 1e-5, &flat).unwrap());
+    // Under 300 mm of immersed travel: never steady yet.
+    assert!(!steady_enough(&k, &rule, 0.02, &flat[..30]).unwrap());
+    // Rising 5 % per 100 mm: go on.
+    let (k, rising) = pass_records(|x| 2000.0 + 1000.0 * x);
+    assert!(!steady_enough(&k, &rule, 0.02, &rising).unwrap());
+    // The draft's window of a steady pass is the rule's steady window.
+    let stats = draft_statistics(&k.times, &flat).unwrap();
+    assert!(stats.steadiness.steady);
+    let first = flat.partition_point(|s| s.t_s < k.times.immersed_s);
+    assert_eq!(
+        stats.window.first_index,
+        first + stats.steadiness.first_record
+    );
+    assert!((stats.window.mean_n - stats.steadiness.mean_n).abs() < 1e-9);
+}
