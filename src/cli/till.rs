@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use subsoil::design::{Design, build_mesh, build_tool, features, load_design};
 use subsoil::experiment::{Executor, Lookup, ResultCache, SlurmExecutor};
 use subsoil::scenario::soil_bin::bed::Bed;
+use subsoil::scenario::soil_bin::comparison::ComparisonPreset;
 use subsoil::scenario::soil_bin::outputs::{
     AwakeRow, FinishedCase, VtkSeriesWriter, finished_case, read_forces_csv,
     write_awake_by_distance, write_particles, write_stored_pass, write_till_outputs,
@@ -416,7 +417,10 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
         return report_comparison(
             &a,
             &root,
-            spec.name(),
+            ComparisonPreset {
+                name: spec.name(),
+                note: &spec.bed.preset.note,
+            },
             &cases,
             &series,
             &unresolved,
@@ -461,7 +465,10 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
     report_comparison(
         &a,
         &root,
-        &bed.spec.name,
+        ComparisonPreset {
+            name: &bed.spec.name,
+            note: &spec.bed.preset.note,
+        },
         &cases,
         &series,
         &unresolved,
@@ -501,7 +508,7 @@ struct CompareDoc<'a> {
 fn report_comparison(
     a: &CompareArgs,
     root: &Path,
-    preset: &str,
+    preset: ComparisonPreset<'_>,
     cases: &[TillResult],
     series: &[Vec<ForceSample>],
     unresolved: &[(String, String)],
@@ -509,11 +516,11 @@ fn report_comparison(
 ) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     subsoil::scenario::soil_bin::comparison::write_comparison(
-        root, preset, cases, series, unresolved,
+        root, &preset, cases, series, unresolved,
     )?;
     if a.bed.json {
         let doc = CompareDoc {
-            preset,
+            preset: preset.name,
             cases,
             wall_s,
         };

@@ -240,7 +240,7 @@ fn csv_number(v: Option<f64>, decimals: usize) -> String {
 /// (may be empty), give the paired differences on a shared bed.
 pub fn write_comparison(
     dir: &Path,
-    preset: &str,
+    preset: &ComparisonPreset<'_>,
     cases: &[TillResult],
     series: &[Vec<ForceSample>],
     unresolved: &[(String, String)],
@@ -258,7 +258,17 @@ pub fn write_comparison(
         (&table, any_conservative),
     )?;
     std::fs::write(dir.join("comparison.md"), md).map_err(|e| Error::io(dir, e))?;
-    draw_plots(dir, preset, cases, &plan)
+    draw_plots(dir, preset.name, cases, &plan)
+}
+
+/// The preset a comparison ran on: its name, and its note, which states how converged it is
+/// (step, bin size, steadiness: `docs/convergence.md`).
+#[derive(Debug, Clone, Copy)]
+pub struct ComparisonPreset<'a> {
+    /// The preset's name.
+    pub name: &'a str,
+    /// Its note in the bin file (empty: none).
+    pub note: &'a str,
 }
 
 /// The comparison's layout: designs and speeds in order of appearance, the cells of each
@@ -498,7 +508,7 @@ fn write_table(dir: &Path, plan: &Plan) -> Result<(String, bool)> {
 /// differences' CSV files on the way.
 fn report(
     dir: &Path,
-    preset: &str,
+    preset: &ComparisonPreset<'_>,
     cases: &[TillResult],
     series: &[Vec<ForceSample>],
     unresolved: &[(String, String)],
@@ -508,7 +518,10 @@ fn report(
     let (designs, speeds, cells, rankings) =
         (&plan.designs, &plan.speeds, &plan.cells, &plan.rankings);
     let (reference, replicated) = (plan.reference, plan.replicated);
-    let mut md = format!("# Soil-bin comparison ({preset} preset)\n\n");
+    let mut md = format!("# Soil-bin comparison ({} preset)\n\n", preset.name);
+    if !preset.note.is_empty() {
+        md += &format!("**The preset, as its note states it:** {}\n\n", preset.note);
+    }
     let steady = cases.iter().filter(|c| c.is_steady()).count();
     let _ = writeln!(
         md,

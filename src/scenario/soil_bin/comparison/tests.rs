@@ -44,6 +44,24 @@ fn csv_rows(dir: &Path) -> Vec<csv::StringRecord> {
 }
 
 #[test]
+fn the_header_states_the_preset_as_its_note_does() {
+    let dir = temp_dir("preset-note");
+    let cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
+    let noted = ComparisonPreset {
+        name: "quick",
+        note: "Not converged: the draft rises 20 % at 10 % of the step.",
+    };
+    write_comparison(&dir, &noted, &cases, &[], &[]).unwrap();
+    let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+    let head: Vec<&str> = md.lines().take(3).collect();
+    assert_eq!(head[0], "# Soil-bin comparison (quick preset)");
+    assert_eq!(
+        head[2],
+        "**The preset, as its note states it:** Not converged: the draft rises 20 % at 10 % of the step."
+    );
+}
+
+#[test]
 fn passes_that_are_not_steady_are_marked_in_every_table() {
     let dir = temp_dir("steadiness");
     let mut cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
@@ -58,7 +76,7 @@ fn passes_that_are_not_steady_are_marked_in_every_table() {
     }
     // One of CSS's passes never judged: not counted steady.
     cases[0].steadiness = None;
-    write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &[], &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     assert!(
         md.contains("Steady passes (docs/convergence.md): 5 of 9."),
@@ -87,7 +105,7 @@ fn passes_that_are_not_steady_are_marked_in_every_table() {
 fn replication_is_planned_from_the_measured_noise() {
     let dir = temp_dir("replication");
     let cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
-    write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &[], &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     // σ = 100 N, δ = 5 % of 1600 = 80 N: 2 (2.8016 · 100 / 80)² = 24.5 → 25 passes; one pass
     // detects 2.8016 · 100 · √2 = 396 N = 24.8 % of 1600.
@@ -108,7 +126,7 @@ fn replication_is_planned_from_the_measured_noise() {
             _ => shifted(i % 3, 0.0, 10 + i),
         })
         .collect();
-    write_comparison(&dir, "quick", &cases, &series, &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &series, &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     let h3 = line(&md, "| 3 | CBSH | 1 | 61 |");
     assert!(h3.ends_with("| lower draft |"), "{h3}");
@@ -127,7 +145,7 @@ fn replication_is_planned_from_the_measured_noise() {
     // Replicate passes: the sd between them is the scatter (here 2 passes, sd 40 N).
     let mut cases = nine([[1600.0, 1700.0, 1800.0]; 3], 100.0);
     cases.extend(nine([[1680.0, 1780.0, 1880.0]; 3], 100.0));
-    write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &[], &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     // Within-cell sd: |1600 − 1680| / √2 = 56.6 N; δ = 5 % of 1640 = 82 N → 2 (2.8016 · 0.690)² = 7.5 → 8.
     let row = line(&md, "| 3 | 57 | sd between passes |");
@@ -141,7 +159,7 @@ fn replication_is_planned_from_the_measured_noise() {
     );
     let mut alike = cases.clone();
     alike[9].draft_n = 1600.0;
-    write_comparison(&dir, "quick", &alike, &[], &[]).unwrap();
+    write_comparison(&dir, &QUICK, &alike, &[], &[]).unwrap();
     let md_alike = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     assert!(
         md_row(&md_alike, "CSS", "3").contains("| 1600.0 ± 32.7 |"),
@@ -163,7 +181,7 @@ fn replication_is_planned_from_the_measured_noise() {
     };
     let mut series = bed_series(1);
     series.extend(bed_series(2));
-    write_comparison(&dir, "quick", &cases, &series, &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &series, &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     assert!(md.contains("| 7 | CBSA | 2 | 61 |"), "{md}");
     let (_, pooled_section) = md.split_once("## Paired, pooled over the beds").unwrap();
@@ -191,7 +209,7 @@ fn a_lower_draft_reads_as_a_negative_change_with_its_letters() {
         ],
         20.0,
     );
-    write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &[], &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     let css3 = md_row(&md, "CSS", "3");
     let cbsh3 = md_row(&md, "CBSH", "3");
@@ -266,7 +284,7 @@ fn replicate_beds_give_letters_for_every_metric() {
             }
         }
     }
-    write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &[], &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     assert!(!md.contains("need replicate beds"), "{md}");
     assert!(md.contains("Tukey's HSD on the passes"));
@@ -289,7 +307,7 @@ fn a_case_without_its_standard_error_still_gets_a_table() {
     let mut cases = nine([[1000.0; 3], [900.0; 3], [950.0; 3]], 10.0);
     cases[4].draft_se_n = None; // CBSH at 5 km/h
     cases.retain(|c| !(c.design == "CBSA" && c.speed_kmh == 7.0));
-    write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &[], &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     assert!(md_row(&md, "CBSH", "5").contains("900.0 ± —"));
     assert!(md.contains("No draft letters at 5 km/h: a pass has no draft standard error."));
@@ -304,7 +322,7 @@ fn a_case_without_its_standard_error_still_gets_a_table() {
 fn the_draft_by_tool_part_is_tabled_where_the_passes_have_it() {
     let dir = temp_dir("parts");
     let mut cases = nine([[1000.0; 3], [900.0; 3], [950.0; 3]], 10.0);
-    write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &[], &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     assert!(
         !md.contains("Draft by tool part"),
@@ -322,7 +340,7 @@ fn the_draft_by_tool_part_is_tabled_where_the_passes_have_it() {
         part(ToolPart::Shank, 10.0),
         part(ToolPart::Tine, 370.0),
     ]);
-    write_comparison(&dir, "quick", &cases, &[], &[]).unwrap();
+    write_comparison(&dir, &QUICK, &cases, &[], &[]).unwrap();
     let md = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     let section = &md[md.find("## Draft by tool part").expect("the section")..];
     let row = line(section, "| CSS | 5 |");
@@ -335,3 +353,9 @@ fn the_draft_by_tool_part_is_tabled_where_the_passes_have_it() {
         "a pass without the split is left out"
     );
 }
+
+/// The preset of these tests' comparisons (no note: the header stays as it was).
+const QUICK: ComparisonPreset<'static> = ComparisonPreset {
+    name: "quick",
+    note: "",
+};
