@@ -2,8 +2,8 @@
 
 use anyhow::Context;
 use std::path::PathBuf;
+use subsoil::dem::VectorUnits;
 use subsoil::dem::contact::mindlin::TangentialModel;
-use subsoil::dem::{SleepSettings, VectorUnits};
 use subsoil::scenario::bench_bed;
 use subsoil::soil::SoilModel;
 
@@ -102,10 +102,6 @@ pub struct BenchArgs {
     /// compare (the state hashes must agree).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "detect")]
     vector: Vec<BenchVector>,
-    /// Sleeping particles (default thresholds, from the start of the warm-up): `off`, `on`,
-    /// or both to compare.
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "off")]
-    sleep: Vec<BenchSleep>,
     /// Tangential contact model: `edem` (ours, the default) or `liggghts-history` (LIGGGHTS's
     /// `tangential history` rule, for the cross-code check; every contact takes the scalar law,
     /// so it is slower), or both to compare.
@@ -135,13 +131,6 @@ impl BenchTangential {
             BenchTangential::LiggghtsHistory => "+liggghts-tangential",
         }
     }
-}
-
-/// Whether particles may sleep in a bench run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum BenchSleep {
-    Off,
-    On,
 }
 
 /// Where a bench bed comes from.
@@ -191,12 +180,11 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     BenchModel::Hm => (&hm, bench_bed::model_name(false)),
                     BenchModel::Plain => (&plain, "hm-plain"),
                 };
-                for (((&t, &v), &sleep), &tangential) in a
+                for ((&t, &v), &tangential) in a
                     .threads
                     .iter()
                     .flat_map(|t| a.vector.iter().map(move |v| (t, v)))
-                    .flat_map(|tv| a.sleep.iter().map(move |s| (tv, s)))
-                    .flat_map(|tvs| a.tangential.iter().map(move |m| (tvs, m)))
+                    .flat_map(|tv| a.tangential.iter().map(move |m| (tv, m)))
                 {
                     let mut sim = bed.clone();
                     sim.set_vector_units(v.units());
@@ -205,9 +193,6 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     let name = format!("{name}{}", tangential.suffix());
                     if *case == BenchCase::Plate {
                         bench_bed::add_plate(&mut sim, soil.steel_index())?;
-                    }
-                    if sleep == BenchSleep::On {
-                        sim.set_sleep(Some(SleepSettings::default()))?;
                     }
                     let r = bench_bed::time_steps(
                         &mut sim,
@@ -220,7 +205,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     )?;
                     if !a.json {
                         println!(
-                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:<8} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s  {:.2} pairs, {:.2} contacts per particle  {}  state {}",
+                            "{:>7} particles  {:>2} thread(s)  {:<8} {:<11} {:<8} {:>6} steps  {:>7.2} s  {:>6.2} M particle-steps/s  {:.2} pairs, {:.2} contacts per particle  state {}",
                             r.particles,
                             r.threads,
                             r.case,
@@ -231,11 +216,6 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                             r.particle_steps_per_s / 1e6,
                             r.pairs_per_particle,
                             r.contacts_per_particle,
-                            if r.sleep {
-                                format!("{:.0} % asleep", 100.0 * r.asleep_fraction)
-                            } else {
-                                "no sleep".into()
-                            },
                             r.state_hash
                         );
                         if let Some(f) = &r.tool_force_x_n {

@@ -9,7 +9,7 @@ use std::path::Path;
 const MAGIC: &[u8; 8] = b"SUBSOIL\x01";
 /// The format written; bumped whenever the serialised layout changes (then the stored form of
 /// what changed keeps a reader for each older format, see `simulation/stored.rs`).
-pub const VERSION: u32 = 6;
+pub const VERSION: u32 = 7;
 /// The oldest format this build reads.
 pub const OLDEST_READABLE: u32 = 1;
 
@@ -40,7 +40,26 @@ impl Reading {
 impl Drop for Reading {
     fn drop(&mut self) {
         READING.set(0);
+        REFUSAL.take();
     }
+}
+
+thread_local! {
+    /// Why a stored form refused the file being read (postcard's errors drop the message).
+    static REFUSAL: std::cell::RefCell<Option<String>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Called by a stored form's `Deserialize` that refuses what it reads (a state this build
+/// cannot continue): the reader's error then gives `reason` instead of postcard's.
+pub(crate) fn refuse(reason: &str) {
+    REFUSAL.set(Some(reason.to_string()));
+}
+
+/// The error of a failed read: the refusal if a stored form gave one, else postcard's.
+fn unreadable(what: &str, e: postcard::Error) -> String {
+    REFUSAL
+        .take()
+        .unwrap_or_else(|| format!("unreadable {what} ({e})"))
 }
 
 /// Writes `sim` to `path` atomically (a temporary file renamed into place, so an
@@ -133,7 +152,7 @@ pub fn load_state<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
         )));
     }
     let _reading = Reading::new(version);
-    postcard::from_bytes(&body).map_err(|e| corrupt(&format!("unreadable state ({e})")))
+    postcard::from_bytes(&body).map_err(|e| corrupt(&unreadable("state", e)))
 }
 
 /// Decodes only the leading fields of a checkpoint: `T` is a struct of the saved value's first
@@ -152,5 +171,5 @@ pub fn load_head<T: serde::de::DeserializeOwned>(path: &Path, max_bytes: usize) 
     let _reading = Reading::new(version);
     postcard::take_from_bytes(&body)
         .map(|(v, _)| v)
-        .map_err(|e| corrupt(&format!("unreadable head ({e})")))
+        .map_err(|e| corrupt(&unreadable("head", e)))
 }

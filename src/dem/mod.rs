@@ -9,7 +9,6 @@ pub mod mesh;
 pub mod neighbor;
 pub mod particles;
 pub mod simulation;
-pub mod sleep;
 pub mod surface;
 pub mod vector_units;
 mod wall_reach;
@@ -17,7 +16,6 @@ mod wall_reach;
 pub use material::{Material, MaterialSet, PairCoefficients};
 pub use mesh::{TriMesh, Vec3};
 pub use simulation::{SimConfig, Simulation};
-pub use sleep::{ActiveRegion, SleepSettings};
 pub use surface::{Motion, MovingMesh, PlaneWall};
 pub use vector_units::VectorUnits;
 

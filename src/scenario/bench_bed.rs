@@ -276,10 +276,6 @@ pub struct BenchResult {
     pub state_hash: String,
     /// The vector paths that ran: `avx2` or `portable` (see [`crate::dem::VectorUnits`]).
     pub vector_path: String,
-    /// Whether particles could sleep (`crate::dem::sleep`, default thresholds).
-    pub sleep: bool,
-    /// Share of the particles asleep after the timed steps.
-    pub asleep_fraction: f64,
     /// The tool's force along travel (x), N, over the timed steps (one sample a step; batch-
     /// means standard error); `None` without a tool.
     pub tool_force_x_n: Option<MeanSe>,
@@ -338,8 +334,6 @@ pub fn time_steps(
                 "portable"
             }
             .into(),
-            sleep: sim.sleep_settings().is_some(),
-            asleep_fraction: sim.asleep_count() as f64 / sim.particles().len() as f64,
             tool_force_x_n: if tool_x.is_empty() {
                 None
             } else {

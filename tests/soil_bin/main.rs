@@ -11,14 +11,12 @@ use subsoil::dem::contact::rolling::RollingModel;
 use subsoil::dem::mesh::{TriMesh, Vec3};
 use subsoil::design::{ToolPart, build_tool, load_design};
 use subsoil::scenario::soil_bin::bed::{Bed, MARKER_BIT, layer_of, prepared_bed};
-use subsoil::scenario::soil_bin::outputs::{
-    AwakeRow, FinishedCase, finished_case, write_awake_by_distance, write_forces_csv,
-};
-use subsoil::scenario::soil_bin::spec::{ActiveWindow, BinSpec, PassSettings};
+use subsoil::scenario::soil_bin::outputs::{FinishedCase, finished_case, write_forces_csv};
+use subsoil::scenario::soil_bin::spec::{BinSpec, PassSettings};
 use subsoil::scenario::soil_bin::symmetry::SymmetryWall;
 use subsoil::scenario::soil_bin::tool_pass::{
-    AWAKE_BAND_EDGES_M, PassEvent, PassIdentity, PassKey, TillOutcome, TillResult,
-    awake_by_distance, pass_identity, pass_inputs, run_tool_pass,
+    PassEvent, PassIdentity, PassKey, TillOutcome, TillResult, pass_identity, pass_inputs,
+    run_tool_pass,
 };
 
 fn root() -> &'static Path {
@@ -345,76 +343,10 @@ fn a_pass_too_short_to_leave_passed_soil_is_refused_before_it_runs() {
 }
 
 #[test]
-fn sleeping_particles_in_a_pass_are_keyed_and_reported() {
-    let mesh = plate(0.1, 0.06);
-    let awake = pass(&mesh, 0.06, 5.0);
-    assert!(awake.samples.iter().all(|s| s.awake_fraction == 1.0));
-    let sleepy = PassSettings {
-        sleep: Some(subsoil::dem::SleepSettings::default()),
-        ..tiny_pass()
-    };
-    assert_ne!(
-        pass_inputs(bed(), &tiny_pass(), "plate", &mesh, 0.06, 5.0),
-        pass_inputs(bed(), &sleepy, "plate", &mesh, 0.06, 5.0),
-        "a pass with sleeping particles must not reuse one without"
-    );
-    let on = pass_on(bed(), &sleepy, &mesh, &[], 0.06, 5.0).unwrap();
-    let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
-    assert!(f.iter().all(|a| (0.0..=1.0).contains(a)), "{f:?}");
-    // The settled bed falls asleep before the plate reaches most of it (here ≈ 45 % early
-    // on), and the plate wakes what it pushes: the draft stays that of the awake pass within
-    // two standard errors of the difference (this small bed's drafts scatter by ±25 % and
-    // more between awake runs started apart; measured −46 ± 111 N on 181 N).
-    assert!(f.iter().cloned().fold(1.0, f64::min) < 0.9, "{f:?}");
-    let se = |r: &TillResult| r.draft_se_n.expect("steady window SE");
-    let diff = on.result.draft_n - awake.result.draft_n;
-    let se_diff = se(&on.result).hypot(se(&awake.result));
-    assert!(
-        diff.abs() < 2.0 * se_diff,
-        "draft on − off {diff:.1} ± {se_diff:.1} N"
-    );
-    let ratio = on.result.draft_n / awake.result.draft_n;
-    assert!((0.5..1.5).contains(&ratio), "draft on/off {ratio}");
-    // The records say how many were awake, in the CSV too.
-    let dir = bed_dir().join("sleep-pass");
-    std::fs::create_dir_all(&dir).unwrap();
-    write_forces_csv(&dir.join("forces.csv"), &on.samples).unwrap();
-    let back =
-        subsoil::scenario::soil_bin::outputs::read_forces_csv(&dir.join("forces.csv")).unwrap();
-    for (a, b) in back.iter().zip(&on.samples) {
-        assert!((a.awake_fraction - b.awake_fraction).abs() < 1e-6);
-    }
-    // Where the awake ones are: every particle in one band of distance from the tool.
-    let bands = awake_by_distance(&on.sim, 0, &AWAKE_BAND_EDGES_M);
-    let (awake, all) = bands.iter().fold((0, 0), |(a, n), b| (a + b.0, n + b.1));
-    assert_eq!(all, on.sim.particles().len());
-    assert_eq!(awake, all - on.sim.asleep_count());
-    let csv = dir.join("awake_by_distance.csv");
-    let row = |t_s: f64| AwakeRow {
-        t_s,
-        tool_x_m: t_s,
-        wall_s: t_s,
-        bands: bands.clone(),
-    };
-    let rows = vec![row(0.01), row(0.02)];
-    write_awake_by_distance(&csv, &AWAKE_BAND_EDGES_M, &rows).unwrap();
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), 3);
-    assert!(
-        lines[0].starts_with("t_s,tool_x_mm,wall_s,awake_0_100_mm,"),
-        "{}",
-        lines[0]
-    );
-    assert!(lines[0].ends_with(",awake_beyond_600_mm"), "{}", lines[0]);
-    assert_eq!(lines[1].split(',').count(), 3 + AWAKE_BAND_EDGES_M.len());
-}
-
-#[test]
 fn a_pass_may_step_finer_than_its_bed() {
-    // `pass_time_step_fraction` (issue 20's time-step row): the bed as prepared, the pass at
+    // `pass_time_step_fraction`: the bed as prepared, the pass at
     // half its step — twice the steps for the same travel, its own cache key, and a draft
-    // within this small bed's run-to-run scatter (±25 %, as the sleep test).
+    // within this small bed's run-to-run scatter (±25 %).
     let mesh = plate(0.1, 0.06);
     let coarse = pass(&mesh, 0.06, 5.0);
     let fine = PassSettings {
@@ -445,7 +377,7 @@ fn a_pass_may_step_finer_than_its_bed() {
 
 #[test]
 fn a_pass_may_apply_rolling_friction_as_dry_friction_on_an_explicit_bed() {
-    // `pass_rolling_model` (issue 20): the bed as prepared, the pass's rolling friction as dry
+    // `pass_rolling_model`: the bed as prepared, the pass's rolling friction as dry
     // friction: its own cache key, the same steps, and a soil no weaker (grains that the
     // explicit torque lets creep are held; here within 1 %, the bound allows this small bed's scatter).
     let mesh = plate(0.1, 0.06);
@@ -476,31 +408,6 @@ fn a_pass_may_apply_rolling_friction_as_dry_friction_on_an_explicit_bed() {
         r.result.draft_n, explicit.result.draft_n
     );
     assert!((0.9..2.0).contains(&ratio), "draft dry/explicit {ratio}");
-}
-
-#[test]
-fn a_frozen_far_field_holds_the_soil_ahead_until_the_tool_comes() {
-    // Issue 21's active window: particles more than 100 mm ahead of the plate are held, those
-    // it nears are released. The 400 mm tiny bin starts more than half held; the held share
-    // falls as the plate travels; the draft stays within this bed's run-to-run scatter (±25 %).
-    let mesh = plate(0.1, 0.06);
-    let awake = pass(&mesh, 0.06, 5.0);
-    let held = PassSettings {
-        active_window: Some(ActiveWindow { ahead_mm: 100.0 }),
-        ..tiny_pass()
-    };
-    assert_ne!(
-        pass_inputs(bed(), &tiny_pass(), "plate", &mesh, 0.06, 5.0),
-        pass_inputs(bed(), &held, "plate", &mesh, 0.06, 5.0),
-        "a pass with a frozen far field must not reuse one without"
-    );
-    let on = pass_on(bed(), &held, &mesh, &[], 0.06, 5.0).unwrap();
-    let f: Vec<f64> = on.samples.iter().map(|s| s.awake_fraction).collect();
-    assert!(f[0] < 0.5, "awake at the start {}", f[0]);
-    assert!(f[f.len() - 1] > f[0] + 0.2, "{f:?}");
-    assert!(f.windows(2).all(|w| w[1] >= w[0] - 0.02), "{f:?}");
-    let ratio = on.result.draft_n / awake.result.draft_n;
-    assert!((ratio - 1.0).abs() < 0.25, "draft held/awake {ratio}");
 }
 
 #[test]

@@ -129,9 +129,6 @@ pub(crate) struct PairKernel<'a> {
     /// Take the AVX2 paths (only where the processor has AVX2: see
     /// [`crate::dem::VectorUnits`]).
     pub avx2: bool,
-    /// Each particle's sleep status (`crate::dem::sleep`): pairs of two sleepers are skipped,
-    /// their springs kept. `None`: no particle sleeps.
-    pub asleep: Option<&'a [u8]>,
 }
 
 /// One pair as the law reads it.
@@ -380,15 +377,6 @@ impl PairKernel<'_> {
             for l in bits(crossing) {
                 out.shares[self.cross_slot[c0 + l] as usize - out.slot_base] = PairToJ::default();
             }
-            // Pairs of two sleepers: not evaluated, springs kept (their share stays zero).
-            let skip = self.asleep.map_or(0, |a| {
-                pi.iter()
-                    .zip(pj)
-                    .enumerate()
-                    .fold(0u32, |m, (l, (&i, &j))| {
-                        m | ((a[i as usize] & a[j as usize]) as u32) << l
-                    })
-            });
             // The range test, pairs in range and in force going straight into the batch with
             // their geometry; the rest forget their springs (stores only: their history is
             // not read), after the chunk.
@@ -404,29 +392,17 @@ impl PairKernel<'_> {
                             self.flush(batch, out);
                         }
                         let pair = c0 + l - out.base;
-                        let m = if skip >> l & 0xf == 0 {
-                            // SAFETY: four pairs from `l` whose indices are at most `last`,
-                            // room for four contacts in the batch, and AVX2 (`AVX2` is set
-                            // only in `block_avx2`).
-                            unsafe { batch_avx::take4(self, batch, &pi[l..], &pj[l..], pair, i0) }
-                        } else {
-                            // Some of the four are pairs of sleepers: the others one by one.
-                            (0..4)
-                                .filter(|&q| skip >> (l + q) & 1 == 0)
-                                .fold(0, |m, q| {
-                                    let t = self.take1(batch, pi[l + q], pj[l + q], pair + q, i0);
-                                    m | (t as u32) << q
-                                })
-                        };
+                        // SAFETY: four pairs from `l` whose indices are at most `last`, room
+                        // for four contacts in the batch, and AVX2 (`AVX2` is set only in
+                        // `block_avx2`).
+                        let m =
+                            unsafe { batch_avx::take4(self, batch, &pi[l..], &pj[l..], pair, i0) };
                         pushed |= m << l;
                         l += 4;
                     }
                 }
             }
             for l in l..n {
-                if skip >> l & 1 != 0 {
-                    continue;
-                }
                 if batch.n == BATCH {
                     self.flush(batch, out);
                 }
@@ -434,7 +410,7 @@ impl PairKernel<'_> {
                 pushed |= (taken as u32) << l;
             }
             let all = u32::MAX >> (ROW_CHUNK - n);
-            for l in bits(all & !pushed & !skip) {
+            for l in bits(all & !pushed) {
                 out.history[c0 + l - out.base] = Vec3::zeros();
             }
         }
@@ -472,46 +448,6 @@ impl PairKernel<'_> {
         (b.pair[k], b.row[k], b.second[k]) = (pair as u32, (i - i0) as u32, (j - i0) as u32);
         b.n += 1;
         true
-    }
-
-    /// The force on `i` of pair (`i`, `j`) with spring `history` when the two are at rest at
-    /// `xi` and `xj` (zero out of range or out of force), the spring left as it was: the
-    /// constant force of a pair of two sleepers (`crate::dem::sleep`). The positions are the
-    /// caller's, not the records': a sleeper that wakes has moved in the records by the time
-    /// its frozen pairs are released, and the release must take back what the freeze added.
-    pub(crate) fn pair_force_at_rest(
-        &self,
-        i: usize,
-        j: usize,
-        xi: Vec3,
-        xj: Vec3,
-        history: Vec3,
-    ) -> Vec3 {
-        let (ri, rj) = (self.sphere[i].r, self.sphere[j].r);
-        let (touch, dist2) = (ri + rj, (xi - xj).norm_squared());
-        let reach = touch + self.gap;
-        if dist2 >= reach * reach
-            || (dist2 >= touch * touch * (1.0 - 1e-9) && !self.in_force_exact(i, j))
-        {
-            return Vec3::zeros();
-        }
-        let law = self.material[i] as usize * self.n_mat + self.material[j] as usize;
-        let q = PairInput {
-            d: xi - xj,
-            dist2,
-            ri,
-            rj,
-            mi: self.motion[i].m,
-            mj: self.motion[j].m,
-            dv: Vec3::zeros(),
-            wi: Vec3::zeros(),
-            wj: Vec3::zeros(),
-            si: 0.0,
-            sj: 0.0,
-            xi: history,
-            law: self.laws[law],
-        };
-        pair_scalar(&q, 0.0).map_or(Vec3::zeros(), |r| r.force)
     }
 
     /// [`PairKernel::take1`] for four pairs (see `batch_avx::take4`).

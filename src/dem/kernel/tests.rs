@@ -195,7 +195,6 @@ fn kernel<'a>(
         gravity: Vec3::zeros(),
         watch: 0.3,
         avx2: crate::dem::VectorUnits::Detect.avx2(),
-        asleep: None,
     }
 }
 

@@ -20,7 +20,6 @@ use crate::dem::material::{MaterialSet, rayleigh_time_step};
 use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
 use crate::dem::particles::Particles;
-use crate::dem::sleep::Sleep;
 use crate::dem::surface::{MovingMesh, PlaneWall};
 use crate::dem::vector_units::VectorUnits;
 use crate::dem::wall_reach::WallReach;
@@ -110,7 +109,6 @@ mod boundaries;
 mod gather;
 mod integrate;
 mod pairs;
-mod sleeping;
 mod stored;
 
 pub use boundaries::WallSlot;
@@ -176,8 +174,6 @@ pub struct Simulation {
     slot_count: Vec<u8>,
     slots: Vec<[WallSlot; WALL_SLOTS]>,
     forces_valid: bool,
-    /// Sleeping particles (`None`: every particle integrated every step).
-    sleep: Option<Sleep>,
     /// Which vector paths the steps take: how the state is computed, not part of it (not
     /// stored; the same bits either way).
     vector_units: VectorUnits,
@@ -206,7 +202,6 @@ impl Simulation {
             slot_count: Vec::new(),
             slots: Vec::new(),
             forces_valid: false,
-            sleep: None,
             vector_units: VectorUnits::default(),
             scratch: Scratch::default(),
         })
@@ -225,9 +220,6 @@ impl Simulation {
             .push(&self.materials, position, radius, material, tag)?;
         self.slot_count.push(0);
         self.slots.push([EMPTY; WALL_SLOTS]);
-        if let Some(s) = &mut self.sleep {
-            s.state.push(position);
-        }
         self.scratch.largest_radius = None;
         self.scratch.one_material = None;
         self.neighbors.invalidate();
@@ -258,7 +250,6 @@ impl Simulation {
         self.slots = vec![[EMPTY; WALL_SLOTS]; n];
         self.neighbors.clear();
         self.forces_valid = false;
-        self.wake_all();
     }
 
     /// Stores the particles along a Morton (Z-order) curve through cells one particle
@@ -301,8 +292,6 @@ impl Simulation {
         self.forces_valid = false;
         self.scratch.predicted = None;
         self.particles.rolling_limit.fill(0.0);
-        // Another law changes the constant forces of sleeping pairs.
-        self.wake_all();
     }
 
     /// Sets the time step, s (a pass may step finer than the bed was prepared with); checked
@@ -363,8 +352,6 @@ impl Simulation {
         }
         self.materials = materials;
         self.forces_valid = false;
-        // New coefficients change the constant forces of sleeping pairs.
-        self.wake_all();
         Ok(())
     }
 
@@ -394,8 +381,6 @@ impl Simulation {
     /// moved). Add and remove them with [`Simulation::add_wall`] and
     /// [`Simulation::remove_wall`].
     pub fn walls_mut(&mut self) -> &mut [PlaneWall] {
-        // A moved wall moves the contacts of sleepers against it.
-        self.wake_all();
         &mut self.walls
     }
 
@@ -481,7 +466,6 @@ impl Simulation {
         self.scratch.wall_reach.invalidate();
         self.scratch.largest_radius = None;
         self.scratch.one_material = None;
-        self.wake_all();
         &mut self.particles
     }
 
@@ -522,11 +506,6 @@ impl Simulation {
             add(&m.force);
             add(&m.torque);
             m.triangle_force.iter().for_each(&mut add);
-        }
-        // Only with sleeping particles, so that a run without them hashes as before.
-        if let Some(s) = &self.sleep {
-            s.state.frozen.iter().for_each(&mut add);
-            h.bytes(&s.state.status);
         }
         // Only under implicit rolling, so that a run under the explicit models hashes as before.
         if self.config.rolling_model.is_implicit() {
@@ -640,11 +619,7 @@ impl Simulation {
             {
                 p
             }
-            _ => {
-                let mut p = self.kick_drift(0.5 * dt, dt);
-                self.hold_sleepers(&mut p);
-                p
-            }
+            _ => self.kick_drift(0.5 * dt, dt),
         };
         self.check_drift(&predicted)?;
         let moved = predicted.moved2.map(f64::sqrt);
@@ -700,9 +675,6 @@ impl Simulation {
     fn compute_forces(&mut self, dt_history: f64, gap: f64, integrate: bool) -> Result<()> {
         self.pair_forces(dt_history, gap)?;
         self.gather(dt_history, gap, integrate)?;
-        if integrate {
-            self.sleep_stage();
-        }
         self.record_boundary_forces();
         Ok(())
     }

@@ -12,8 +12,6 @@ impl Simulation {
     pub fn set_tangential_model(&mut self, model: TangentialModel) {
         self.config.tangential_model = model;
         self.forces_valid = false;
-        // Another law changes the constant forces of sleeping pairs.
-        self.wake_all();
     }
 
     /// The pair kernel's forces into the particles (gravity first, then each row's pairs in
@@ -73,25 +71,6 @@ impl Simulation {
             gravity: self.config.gravity,
             watch: self.config.max_overlap_fraction * (1.0 - 1e-9),
             avx2: self.vector_units.avx2(),
-            asleep: None,
-        };
-        // Sleeping particles: the frozen forces follow the statuses this evaluation uses.
-        let ctx = match &mut self.sleep {
-            Some(sl) => {
-                super::sleeping::freeze_and_release(
-                    &ctx,
-                    view.pair_i,
-                    view.pair_j,
-                    view.history,
-                    &p.position,
-                    &mut sl.state,
-                );
-                PairKernel {
-                    asleep: Some(&sl.state.evaluated),
-                    ..ctx
-                }
-            }
-            None => ctx,
         };
         let n = p.len();
         let outputs = RowOutputs {
@@ -109,18 +88,14 @@ impl Simulation {
         if worst.0 > self.config.max_overlap_fraction {
             let (i, j) = (nl.pair_i[worst.1] as usize, nl.pair_j[worst.1] as usize);
             let x = self.scratch.sphere[i].x;
-            // A sleeper held against a driven grain jams it: say so, it is not the step.
-            let held = |k: usize| if self.is_asleep(k) { " (asleep)" } else { "" };
             return Err(Error::Simulation {
                 step: self.step_count,
                 time_s: self.time,
                 message: format!(
-                    "particles {}{} and {}{} overlap by {:.1} % of a radius near ({:.4}, {:.4}, {:.4}) m (limit {:.0} %): \
+                    "particles {} and {} overlap by {:.1} % of a radius near ({:.4}, {:.4}, {:.4}) m (limit {:.0} %): \
                      the time step is too large for the stiffness, or particles were created overlapping",
                     p.id[i],
-                    held(i),
                     p.id[j],
-                    held(j),
                     100.0 * worst.0,
                     x.x,
                     x.y,

@@ -10,7 +10,9 @@
 //! and 2 read as EDEM's own-spin model, the only one they had). Format 4: sleeping particles
 //! (settings and state; formats 1–3 read as without them). Format 5: each particle's rolling
 //! limit, the implicit rolling model's (formats 1–4 read as zero, right for the explicit
-//! models they had).
+//! models they had). Format 6: the tangential model (formats 1–5 read as EDEM's). Format 7:
+//! without sleeping particles, which this build does not have (a file of formats 4–6 in which
+//! particles slept is refused; with none asleep, the only case any preset wrote, it reads).
 
 use super::{Scratch, Simulation, WallSlot};
 use crate::dem::checkpoint;
@@ -21,11 +23,10 @@ use crate::dem::mesh::Vec3;
 use crate::dem::neighbor::NeighborList;
 use crate::dem::particles::Particles;
 use crate::dem::simulation::{SimConfig, WALL_SLOTS};
-use crate::dem::sleep::Sleep;
 use crate::dem::surface::{MovingMesh, PlaneWall};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-/// Format 6 (the newest), as written (borrowing the state: a bed is large).
+/// Format 7 (the newest), as written (borrowing the state: a bed is large).
 #[derive(Serialize)]
 struct RecordRef<'a> {
     config: &'a SimConfig,
@@ -39,7 +40,6 @@ struct RecordRef<'a> {
     slot_count: &'a [u8],
     slots: &'a [[WallSlot; WALL_SLOTS]],
     forces_valid: bool,
-    sleep: &'a Option<Sleep>,
     rolling_limit: &'a [f64],
     /// Beside the config, whose serialised form leaves it out (see `SimConfig`).
     tangential_model: TangentialModel,
@@ -135,7 +135,7 @@ impl From<RecordV3> for RecordV4 {
             slot_count: r.slot_count,
             slots: r.slots,
             forces_valid: r.forces_valid,
-            sleep: None,
+            _sleep: None,
         }
     }
 }
@@ -154,7 +154,8 @@ struct RecordV4 {
     slot_count: Vec<u8>,
     slots: Vec<[WallSlot; WALL_SLOTS]>,
     forces_valid: bool,
-    sleep: Option<Sleep>,
+    #[serde(rename = "sleep")]
+    _sleep: Option<NoSleep>,
 }
 
 impl From<RecordV4> for RecordV5 {
@@ -172,7 +173,7 @@ impl From<RecordV4> for RecordV5 {
             slot_count: r.slot_count,
             slots: r.slots,
             forces_valid: r.forces_valid,
-            sleep: r.sleep,
+            _sleep: None,
             rolling_limit: vec![0.0; n],
         }
     }
@@ -192,12 +193,54 @@ struct RecordV5 {
     slot_count: Vec<u8>,
     slots: Vec<[WallSlot; WALL_SLOTS]>,
     forces_valid: bool,
-    sleep: Option<Sleep>,
+    #[serde(rename = "sleep")]
+    _sleep: Option<NoSleep>,
     rolling_limit: Vec<f64>,
 }
 
-impl From<RecordV5> for Record {
+impl From<RecordV5> for RecordV6 {
     fn from(r: RecordV5) -> Self {
+        RecordV6 {
+            config: r.config,
+            materials: r.materials,
+            particles: r.particles,
+            walls: r.walls,
+            meshes: r.meshes,
+            time: r.time,
+            step_count: r.step_count,
+            neighbors: r.neighbors,
+            slot_count: r.slot_count,
+            slots: r.slots,
+            forces_valid: r.forces_valid,
+            _sleep: None,
+            rolling_limit: r.rolling_limit,
+            tangential_model: TangentialModel::Edem,
+        }
+    }
+}
+
+/// Format 6, as read: format 7 with sleeping particles.
+#[derive(Deserialize)]
+struct RecordV6 {
+    config: SimConfig,
+    materials: MaterialSet,
+    particles: Particles,
+    walls: Vec<PlaneWall>,
+    meshes: Vec<MovingMesh>,
+    time: f64,
+    step_count: u64,
+    neighbors: NeighborList,
+    slot_count: Vec<u8>,
+    slots: Vec<[WallSlot; WALL_SLOTS]>,
+    forces_valid: bool,
+    #[serde(rename = "sleep")]
+    _sleep: Option<NoSleep>,
+    rolling_limit: Vec<f64>,
+    tangential_model: TangentialModel,
+}
+
+impl From<RecordV6> for Record {
+    fn from(r: RecordV6) -> Self {
         Record {
             config: r.config,
             materials: r.materials,
@@ -210,14 +253,26 @@ impl From<RecordV5> for Record {
             slot_count: r.slot_count,
             slots: r.slots,
             forces_valid: r.forces_valid,
-            sleep: r.sleep,
             rolling_limit: r.rolling_limit,
-            tangential_model: TangentialModel::Edem,
+            tangential_model: r.tangential_model,
         }
     }
 }
 
-/// Format 6 (the newest), as read.
+/// The sleeping particles of formats 4–6: absent (`None`) reads; present, the file is refused,
+/// for this build cannot continue a run in which particles slept.
+struct NoSleep;
+
+impl<'de> Deserialize<'de> for NoSleep {
+    fn deserialize<D: Deserializer<'de>>(_: D) -> Result<Self, D::Error> {
+        let why = "the state has sleeping particles, which this build does not support: \
+                   prepare the bed or run the pass again";
+        checkpoint::refuse(why);
+        Err(serde::de::Error::custom(why))
+    }
+}
+
+/// Format 7 (the newest), as read.
 #[derive(Deserialize)]
 struct Record {
     config: SimConfig,
@@ -231,7 +286,6 @@ struct Record {
     slot_count: Vec<u8>,
     slots: Vec<[WallSlot; WALL_SLOTS]>,
     forces_valid: bool,
-    sleep: Option<Sleep>,
     rolling_limit: Vec<f64>,
     tangential_model: TangentialModel,
 }
@@ -302,7 +356,6 @@ impl From<Record> for Simulation {
             slot_count: r.slot_count,
             slots: r.slots,
             forces_valid: r.forces_valid,
-            sleep: r.sleep,
             vector_units: Default::default(),
             scratch: Scratch::default(),
         }
@@ -323,7 +376,6 @@ impl Serialize for Simulation {
             slot_count: &self.slot_count,
             slots: &self.slots,
             forces_valid: self.forces_valid,
-            sleep: &self.sleep,
             rolling_limit: &self.particles.rolling_limit,
             tangential_model: self.config.tangential_model,
         }
@@ -337,12 +389,16 @@ impl<'de> Deserialize<'de> for Simulation {
             // Each older record converts to the next: a new format adds one conversion.
             1 => {
                 let v3 = RecordV3::from(RecordV2::from(RecordV1::deserialize(d)?));
-                RecordV5::from(RecordV4::from(v3)).into()
+                RecordV6::from(RecordV5::from(RecordV4::from(v3))).into()
             }
-            2 => RecordV5::from(RecordV4::from(RecordV3::from(RecordV2::deserialize(d)?))).into(),
-            3 => RecordV5::from(RecordV4::from(RecordV3::deserialize(d)?)).into(),
-            4 => RecordV5::from(RecordV4::deserialize(d)?).into(),
-            5 => RecordV5::deserialize(d)?.into(),
+            2 => {
+                let v3 = RecordV3::from(RecordV2::deserialize(d)?);
+                RecordV6::from(RecordV5::from(RecordV4::from(v3))).into()
+            }
+            3 => RecordV6::from(RecordV5::from(RecordV4::from(RecordV3::deserialize(d)?))).into(),
+            4 => RecordV6::from(RecordV5::from(RecordV4::deserialize(d)?)).into(),
+            5 => RecordV6::from(RecordV5::deserialize(d)?).into(),
+            6 => RecordV6::deserialize(d)?.into(),
             _ => Record::deserialize(d)?,
         };
         Ok(record.into())
@@ -428,7 +484,8 @@ mod tests {
         slot_count: &'a [u8],
         slots: &'a [[WallSlot; WALL_SLOTS]],
         forces_valid: bool,
-        sleep: &'a Option<Sleep>,
+        /// Sleeping particles: `None`, or anything for a file in which particles slept.
+        sleep: Option<u8>,
     }
 
     /// Format 5 as it was written (format 4 with the rolling limits).
@@ -445,8 +502,27 @@ mod tests {
         slot_count: &'a [u8],
         slots: &'a [[WallSlot; WALL_SLOTS]],
         forces_valid: bool,
-        sleep: &'a Option<Sleep>,
+        sleep: Option<u8>,
         rolling_limit: &'a [f64],
+    }
+
+    /// Format 6 as it was written (format 5 with the tangential model).
+    #[derive(Serialize)]
+    struct WriteV6<'a> {
+        config: &'a SimConfig,
+        materials: &'a MaterialSet,
+        particles: &'a Particles,
+        walls: &'a [PlaneWall],
+        meshes: &'a [MovingMesh],
+        time: f64,
+        step_count: u64,
+        neighbors: &'a NeighborList,
+        slot_count: &'a [u8],
+        slots: &'a [[WallSlot; WALL_SLOTS]],
+        forces_valid: bool,
+        sleep: Option<u8>,
+        rolling_limit: &'a [f64],
+        tangential_model: TangentialModel,
     }
 
     fn small_system() -> Simulation {
@@ -489,14 +565,9 @@ mod tests {
     fn files_of_every_format_read_back_and_run_on_bit_for_bit() {
         let sim = small_system();
         let dir = std::env::temp_dir().join(format!("subsoil-stored-{}", std::process::id()));
-        let (v1, v2, v3, v4, v5, v6) = (
-            dir.join("v1.state"),
-            dir.join("v2.state"),
-            dir.join("v3.state"),
-            dir.join("v4.state"),
-            dir.join("v5.state"),
-            dir.join("v6.state"),
-        );
+        let [v1, v2, v3, v4, v5, v6, v7, slept] =
+            ["v1", "v2", "v3", "v4", "v5", "v6", "v7", "slept"]
+                .map(|v| dir.join(format!("{v}.state")));
         let c = &sim.config;
         let config = || ConfigV2 {
             time_step: c.time_step,
@@ -561,7 +632,7 @@ mod tests {
             slot_count: &sim.slot_count,
             slots: &sim.slots,
             forces_valid: sim.forces_valid,
-            sleep: &sim.sleep,
+            sleep: None,
         };
         checkpoint::save_state_as(&fourth, &v4, 4).unwrap();
         let fifth = WriteV5 {
@@ -576,12 +647,34 @@ mod tests {
             slot_count: &sim.slot_count,
             slots: &sim.slots,
             forces_valid: sim.forces_valid,
-            sleep: &sim.sleep,
+            sleep: None,
             rolling_limit: &sim.particles.rolling_limit,
         };
         checkpoint::save_state_as(&fifth, &v5, 5).unwrap();
-        sim.save_checkpoint(&v6).unwrap();
-        let mut runs: Vec<Simulation> = [&v1, &v2, &v3, &v4, &v5, &v6]
+        let mut sixth = WriteV6 {
+            config: &sim.config,
+            materials: &sim.materials,
+            particles: &sim.particles,
+            walls: &sim.walls,
+            meshes: &sim.meshes,
+            time: sim.time,
+            step_count: sim.step_count,
+            neighbors: &sim.neighbors,
+            slot_count: &sim.slot_count,
+            slots: &sim.slots,
+            forces_valid: sim.forces_valid,
+            sleep: None,
+            rolling_limit: &sim.particles.rolling_limit,
+            tangential_model: sim.config.tangential_model,
+        };
+        checkpoint::save_state_as(&sixth, &v6, 6).unwrap();
+        // A file in which particles slept is refused, saying why.
+        sixth.sleep = Some(1);
+        checkpoint::save_state_as(&sixth, &slept, 6).unwrap();
+        let refused = Simulation::load_checkpoint(&slept).unwrap_err().to_string();
+        assert!(refused.contains("sleeping particles"), "{refused}");
+        sim.save_checkpoint(&v7).unwrap();
+        let mut runs: Vec<Simulation> = [&v1, &v2, &v3, &v4, &v5, &v6, &v7]
             .iter()
             .map(|p| Simulation::load_checkpoint(p).unwrap())
             .collect();
@@ -591,7 +684,6 @@ mod tests {
             assert_eq!(s.state_hash(), sim.state_hash(), "format {} read", k + 1);
             assert_eq!(s.config().rolling_model, RollingModel::OwnSpin);
             assert_eq!(s.config().tangential_model, TangentialModel::Edem);
-            assert!(s.sleep_settings().is_none());
             s.run(50).unwrap();
             assert_eq!(
                 s.state_hash(),

@@ -1,6 +1,6 @@
 //! How much of a bed is moving: the share of particles above speed thresholds, overall and in
 //! slabs along the travel direction measured from the tool's front. It says where a pass's cost
-//! goes (particles at rest could sleep) and how far ahead of the tool the soil is disturbed.
+//! goes and how far ahead of the tool the soil is disturbed.
 
 use crate::dem::Simulation;
 use serde::Serialize;

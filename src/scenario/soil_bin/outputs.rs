@@ -47,79 +47,21 @@ impl VtkSeriesWriter {
     }
 }
 
-/// Particles as a `.vtp` with radius, velocity, layer and marker arrays, and with sleeping
-/// particles on, an `asleep` array (1 asleep, 0 awake).
+/// Particles as a `.vtp` with radius, velocity, layer and marker arrays.
 pub fn write_particles(path: &Path, sim: &Simulation) -> Result<()> {
     let p = &sim.particles();
     let points: Vec<[f64; 3]> = p.position.iter().map(|v| (*v).into()).collect();
-    let mut arrays = vec![
+    let arrays = [
         DataArray::f64("radius_m", p.radius.clone()),
         DataArray::from_vec3s("velocity_m_s", &p.velocity),
         DataArray::i32("layer", p.tag.iter().map(|&t| layer_of(t) as i32).collect()),
         DataArray::u8("marker", markers(sim).iter().map(|&m| m as u8).collect()),
     ];
-    if sim.sleep_settings().is_some() {
-        arrays.push(DataArray::u8(
-            "asleep",
-            (0..p.len()).map(|i| u8::from(sim.is_asleep(i))).collect(),
-        ));
-    }
     write_points_vtp(path, &points, &arrays)
 }
 
-/// One row of `awake_by_distance.csv`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AwakeRow {
-    /// Time of the force record, s.
-    pub t_s: f64,
-    /// The tool tip's position along travel, m.
-    pub tool_x_m: f64,
-    /// Wall-clock seconds since the pass started (in this process: a resumed pass counts from
-    /// its resumption), for the cost of each stretch of the pass.
-    pub wall_s: f64,
-    /// (awake, all) particles per band ([`super::tool_pass::awake_by_distance`]).
-    pub bands: Vec<(usize, usize)>,
-}
-
-/// Writes `awake_by_distance.csv`: per force record its time, the tool tip's position, the
-/// wall-clock time so far and the awake fraction of the particles in each band of plan distance from the tip (`edges_m`,
-/// from [`super::tool_pass::awake_by_distance`]; a band without particles is left empty).
-pub fn write_awake_by_distance(path: &Path, edges_m: &[f64], rows: &[AwakeRow]) -> Result<()> {
-    let mut header = vec![
-        "t_s".to_string(),
-        "tool_x_mm".to_string(),
-        "wall_s".to_string(),
-    ];
-    for w in edges_m.windows(2) {
-        header.push(format!("awake_{:.0}_{:.0}_mm", w[0] * 1e3, w[1] * 1e3));
-    }
-    header.push(format!(
-        "awake_beyond_{:.0}_mm",
-        edges_m.last().copied().unwrap_or(0.0) * 1e3
-    ));
-    let body: Vec<Vec<String>> = rows
-        .iter()
-        .map(|r| {
-            let mut row = vec![
-                format!("{:.4}", r.t_s),
-                format!("{:.1}", r.tool_x_m * 1e3),
-                format!("{:.2}", r.wall_s),
-            ];
-            row.extend(r.bands.iter().map(|&(awake, all)| {
-                if all == 0 {
-                    String::new()
-                } else {
-                    format!("{:.4}", awake as f64 / all as f64)
-                }
-            }));
-            row
-        })
-        .collect();
-    crate::io::write_csv(path, &header, body)
-}
-
 /// Columns of `forces.csv`, one row per force record.
-const FORCE_COLUMNS: [&str; 10] = [
+const FORCE_COLUMNS: [&str; 9] = [
     "t_s",
     "fx_n",
     "fy_n",
@@ -129,10 +71,7 @@ const FORCE_COLUMNS: [&str; 10] = [
     "torque_y_nm",
     "torque_z_nm",
     "tool_x_m",
-    "awake_fraction",
 ];
-/// A column older files lack (read as 1: every particle awake).
-const OPTIONAL_COLUMN: &str = "awake_fraction";
 
 /// Columns of one tool part's force, written after [`FORCE_COLUMNS`] where the records have
 /// a part split (`edge_fx_n`, `edge_fy_n`, `edge_fz_n`, `shank_…`, `tine_…`).
@@ -168,7 +107,6 @@ pub fn write_forces_csv(path: &Path, samples: &[ForceSample]) -> Result<()> {
             s.torque_nm[1],
             s.torque_nm[2],
             s.tool_x_m,
-            s.awake_fraction,
         ];
         if let (true, Some(p)) = (split, s.part_force_n) {
             row.extend(p.iter().flatten());
@@ -179,8 +117,8 @@ pub fn write_forces_csv(path: &Path, samples: &[ForceSample]) -> Result<()> {
     w.flush().map_err(|e| Error::io(path, e))
 }
 
-/// Reads the force records back from a `forces.csv` (columns found by name; the awake
-/// fraction and the parts' forces are optional).
+/// Reads the force records back from a `forces.csv` (columns found by name, others ignored;
+/// the parts' forces are optional).
 pub fn read_forces_csv(path: &Path) -> Result<Vec<ForceSample>> {
     let parse = |message: String| Error::Parse {
         file: path.display().to_string(),
@@ -199,10 +137,9 @@ pub fn read_forces_csv(path: &Path) -> Result<Vec<ForceSample>> {
     };
     let index: Vec<usize> = FORCE_COLUMNS
         .iter()
-        .filter(|&&c| c != "draft_n" && c != OPTIONAL_COLUMN)
+        .filter(|&&c| c != "draft_n")
         .map(|c| column(c))
         .collect::<Result<_>>()?;
-    let awake_column = header.iter().position(|h| h == OPTIONAL_COLUMN);
     let part_index: Option<Vec<usize>> = part_columns()
         .iter()
         .map(|c| header.iter().position(|h| h == c))
@@ -233,12 +170,6 @@ pub fn read_forces_csv(path: &Path) -> Result<Vec<ForceSample>> {
             force_n: [value(1)?, value(2)?, value(3)?],
             torque_nm: [value(4)?, value(5)?, value(6)?],
             tool_x_m: value(7)?,
-            awake_fraction: match awake_column {
-                Some(k) => record.get(k).unwrap_or("").trim().parse().map_err(|_| {
-                    parse(format!("row {}: awake_fraction is not a number", line + 1))
-                })?,
-                None => 1.0,
-            },
             part_force_n,
         });
     }
@@ -326,7 +257,7 @@ pub fn write_till_outputs(dir: &Path, o: &TillOutcome) -> Result<()> {
     std::fs::write(dir.join("summary.json"), json + "\n").map_err(|e| Error::io(dir, e))?;
 
     let r = &o.result;
-    let mut series = vec![
+    let series = vec![
         Series::new(
             "draft (−Fx)",
             o.samples.iter().map(|s| (s.t_s, -s.force_n[0])).collect(),
@@ -336,19 +267,6 @@ pub fn write_till_outputs(dir: &Path, o: &TillOutcome) -> Result<()> {
             o.samples.iter().map(|s| (s.t_s, s.force_n[2])).collect(),
         ),
     ];
-    if o.samples.iter().any(|s| s.awake_fraction < 1.0) {
-        // On the force axis, scaled so that all awake reaches the largest draft.
-        let top = o.samples.iter().map(|s| -s.force_n[0]).fold(1.0, f64::max);
-        let magnitude = 10f64.powf(top.log10().floor());
-        let scale = magnitude * (top / magnitude).ceil();
-        series.push(Series::new(
-            format!("awake fraction × {scale:.0} N"),
-            o.samples
-                .iter()
-                .map(|s| (s.t_s, s.awake_fraction * scale))
-                .collect(),
-        ));
-    }
     line_chart(
         &dir.join("force.png"),
         &format!(
@@ -519,15 +437,15 @@ mod tests {
             }
         }
         assert!(back_without_split(&dir, &samples));
-        // A file written before the awake fraction existed: every particle was awake.
+        // Columns are found by name; others (a file with an awake fraction) are ignored.
         std::fs::write(
             dir.join("old.csv"),
-            "t_s,fx_n,fy_n,fz_n,draft_n,torque_x_nm,torque_y_nm,torque_z_nm,tool_x_m\n\
-             0.01,-5,0,1,5,0,0,0,0.02\n",
+            "t_s,fx_n,fy_n,fz_n,draft_n,torque_x_nm,torque_y_nm,torque_z_nm,tool_x_m,awake_fraction\n\
+             0.01,-5,0,1,5,0,0,0,0.02,1\n",
         )
         .unwrap();
         let old = read_forces_csv(&dir.join("old.csv")).unwrap();
-        assert_eq!((old[0].force_n[0], old[0].awake_fraction), (-5.0, 1.0));
+        assert_eq!((old[0].force_n[0], old[0].tool_x_m), (-5.0, 0.02));
         std::fs::write(dir.join("bad.csv"), "t_s,fx_n\n0.1,2\n").unwrap();
         let err = read_forces_csv(&dir.join("bad.csv")).unwrap_err();
         assert!(err.to_string().contains("no column `fy_n`"), "{err}");

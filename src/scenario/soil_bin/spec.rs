@@ -2,7 +2,6 @@
 //! time step and output intervals per preset. Millimetres in the file, metres in code.
 
 use super::symmetry::SymmetryWall;
-use crate::dem::SleepSettings;
 use crate::dem::contact::rolling::RollingModel;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -71,10 +70,6 @@ pub struct PresetEntry {
     /// The bed's values (unknown fields refused there).
     #[serde(flatten)]
     pub preset: BinPreset,
-    /// Sleeping particles during a tool pass (`docs/physics.md#sleeping-particles`); absent:
-    /// every particle is integrated every step.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sleep: Option<SleepSettings>,
     /// Time step of a tool pass as a fraction of the Rayleigh step, when it differs from the
     /// bed's `time_step_fraction` (the bed is prepared with that); absent: the bed's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -89,9 +84,6 @@ pub struct PresetEntry {
     /// on a bed prepared with the other); absent: the bed's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pass_rolling_model: Option<RollingModel>,
-    /// A frozen far field during a tool pass (issue 21's active window); absent: none.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub active_window: Option<ActiveWindow>,
     /// The beds (their seeds) a comparison pulls every design through, as replicates;
     /// absent: one bed, seed 1 (or the command line's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -200,32 +192,6 @@ impl Tiling {
     }
 }
 
-/// A frozen far field for a tool pass (`docs/physics.md#sleeping-particles`): at the pass's
-/// start every particle farther than `ahead_mm` in front of the tool is frozen (held asleep);
-/// the window moves with the tool, set once per force record, and releases what it reaches;
-/// a held particle pushed by the disturbed soil (its net force departs by the sleep settings'
-/// wake threshold) is released too.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ActiveWindow {
-    /// Frozen beyond this distance ahead of the tool's front, mm.
-    pub ahead_mm: f64,
-}
-
-impl ActiveWindow {
-    /// Checks that the distance is positive.
-    pub fn validate(&self, source: &str) -> Result<()> {
-        if !(self.ahead_mm.is_finite() && self.ahead_mm > 0.0) {
-            return Err(Error::field(
-                source,
-                "active_window.ahead_mm",
-                format!("is {}; must be a positive distance in mm", self.ahead_mm),
-            ));
-        }
-        Ok(())
-    }
-}
-
 // By hand: serde's `flatten` would switch off `BinPreset`'s refusal of unknown fields.
 impl<'de> Deserialize<'de> for PresetEntry {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
@@ -241,11 +207,17 @@ impl<'de> Deserialize<'de> for PresetEntry {
                 .transpose()
                 .map_err(|e| E::custom(format!("{key}: {e}")))
         }
-        let sleep = take(&mut map, "sleep")?;
+        // Settings of mechanisms this build does not have: say so, not "unknown field".
+        for gone in ["sleep", "active_window"] {
+            if map.contains_key(gone) {
+                return Err(D::Error::custom(format!(
+                    "`{gone}`: this build has no sleeping particles or frozen far field; remove the field"
+                )));
+            }
+        }
         let pass_time_step_fraction = take(&mut map, "pass_time_step_fraction")?;
         let pass_rolling_model = take(&mut map, "pass_rolling_model")?;
         let rolling_model = take(&mut map, "rolling_model")?.unwrap_or_default();
-        let active_window = take(&mut map, "active_window")?;
         let bed_seeds = take(&mut map, "bed_seeds")?;
         let until_steady = take(&mut map, "until_steady")?;
         let symmetry_plane = take(&mut map, "symmetry_plane")?.unwrap_or(false);
@@ -255,11 +227,9 @@ impl<'de> Deserialize<'de> for PresetEntry {
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
         Ok(Self {
             preset,
-            sleep,
             pass_time_step_fraction,
             rolling_model,
             pass_rolling_model,
-            active_window,
             bed_seeds,
             until_steady,
             symmetry_plane,
@@ -329,14 +299,10 @@ impl<'de> Deserialize<'de> for BedSpec {
 /// How a tool is pulled through a bed: none of it changes the bed.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PassSettings {
-    /// Sleeping particles ([`PresetEntry::sleep`]).
-    pub sleep: Option<SleepSettings>,
     /// The pass's own time-step fraction, when it differs from the bed's.
     pub time_step_fraction: Option<f64>,
     /// The pass's own rolling model, when it differs from the bed's.
     pub rolling_model: Option<RollingModel>,
-    /// A frozen far field.
-    pub active_window: Option<ActiveWindow>,
     /// When the pass may end before its travel limit.
     pub until_steady: Option<UntilSteady>,
     /// Half the bin against a symmetry wall of this kind on the plane of travel; absent: the
@@ -401,11 +367,9 @@ impl BinSpec {
             .unwrap_or(Path::new("."));
         let PresetEntry {
             preset,
-            sleep,
             pass_time_step_fraction,
             rolling_model,
             pass_rolling_model,
-            active_window,
             bed_seeds,
             until_steady,
             symmetry_plane,
@@ -423,12 +387,6 @@ impl BinSpec {
                     format!("is {seeds:?}; give one or more distinct seeds"),
                 ));
             }
-        }
-        if let Some(s) = &sleep {
-            s.validate()?;
-        }
-        if let Some(w) = &active_window {
-            w.validate(&path.display().to_string())?;
         }
         if let Some(u) = &until_steady {
             u.validate(&path.display().to_string())?;
@@ -456,10 +414,8 @@ impl BinSpec {
         Ok(BinSpec {
             bed,
             pass: PassSettings {
-                sleep,
                 time_step_fraction: pass_time_step_fraction,
                 rolling_model: pass_rolling_model,
-                active_window,
                 until_steady,
                 symmetry: symmetry_plane.then(|| symmetry_wall.unwrap_or_default()),
             },
@@ -724,24 +680,15 @@ mod tests {
     }
 
     #[test]
-    fn sleep_is_a_pass_setting_beside_the_bed_values() {
-        let plain = load(&file_with("")).unwrap();
-        assert_eq!(plain.pass.sleep, None);
-        let sleepy = load(&file_with(
-            r#""sleep": { "speed_fraction": 0.02, "force_fraction": 0.1, "wake_force_fraction": 0.3, "calm_steps": 100 },"#,
-        ))
-        .unwrap();
-        assert_eq!(sleepy.pass.sleep.map(|s| s.calm_steps), Some(100));
-        // The bed's values are the same: a bed made without sleep serves a pass with it.
-        assert_eq!(sleepy.bed.preset, plain.bed.preset);
-        // A misspelt field is still refused, and so are thresholds that could never wake.
+    fn a_misspelt_field_and_a_removed_mechanism_are_refused_by_name() {
         let typo = load(&file_with(r#""lenght_mm": 5.0,"#)).unwrap_err();
         assert!(typo.to_string().contains("lenght_mm"), "{typo}");
-        let bad = load(&file_with(
-            r#""sleep": { "speed_fraction": 0.5, "force_fraction": 0.1, "wake_force_fraction": 0.3, "calm_steps": 100 },"#,
-        ))
-        .unwrap_err();
-        assert!(bad.to_string().contains("speed_fraction"), "{bad}");
+        for gone in ["sleep", "active_window"] {
+            let e = load(&file_with(&format!(r#""{gone}": {{}},"#)))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(gone) && e.contains("remove the field"), "{e}");
+        }
     }
 
     #[test]
@@ -776,29 +723,15 @@ mod tests {
     }
 
     #[test]
-    fn pass_time_step_and_active_window_are_pass_settings_checked_on_load() {
+    fn the_pass_time_step_is_a_pass_setting_checked_on_load() {
         let plain = load(&file_with("")).unwrap();
-        let both = load(&file_with(
-            r#""pass_time_step_fraction": 0.05, "active_window": { "ahead_mm": 300.0 },"#,
-        ))
-        .unwrap();
-        assert_eq!(both.pass.time_step_fraction, Some(0.05));
-        assert_eq!(
-            both.pass.active_window,
-            Some(ActiveWindow { ahead_mm: 300.0 })
-        );
-        assert_eq!(both.bed.preset, plain.bed.preset);
-        for (extra, field) in [
-            (
-                r#""pass_time_step_fraction": 0.9,"#,
-                "pass_time_step_fraction",
-            ),
-            (r#""active_window": { "ahead_mm": -1.0 },"#, "ahead_mm"),
-            (r#""active_window": { "ahead": 300.0 },"#, "ahead"),
-        ] {
-            let e = load(&file_with(extra)).unwrap_err().to_string();
-            assert!(e.contains(field), "{field}: {e}");
-        }
+        let finer = load(&file_with(r#""pass_time_step_fraction": 0.05,"#)).unwrap();
+        assert_eq!(finer.pass.time_step_fraction, Some(0.05));
+        assert_eq!(finer.bed.preset, plain.bed.preset);
+        let e = load(&file_with(r#""pass_time_step_fraction": 0.9,"#))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("pass_time_step_fraction"), "{e}");
         // A bed made under another note is the same bed.
         let mut renamed = plain.bed.preset.clone();
         renamed.note = "another note".into();

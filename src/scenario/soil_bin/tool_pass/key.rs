@@ -41,8 +41,9 @@ pub fn pass_inputs(
         "config": bed.sim.config(),
         "materials": bed.sim.materials(),
         "preset": preset,
-        "sleep": pass.sleep,
-        "active_window": pass.active_window,
+        // Settings of mechanisms this build does not have: null, as in every key made.
+        "sleep": null,
+        "active_window": null,
         "pass_time_step_fraction": pass.time_step_fraction,
         "rolling_model": pass.rolling_model.unwrap_or(bed.sim.config().rolling_model),
     });

@@ -8,7 +8,6 @@ use super::spec::{BinPreset, PassSettings};
 use super::steady_rule::{Steadiness, SteadyRule};
 use super::steady_window::{SteadyWindow, SteadyWindowOptions, steady_window, window_over};
 use super::symmetry;
-use crate::dem::ActiveRegion;
 use crate::dem::checkpoint;
 use crate::dem::mesh::{TriMesh, Vec3};
 use crate::dem::simulation::Simulation;
@@ -188,27 +187,6 @@ fn disturbance_range(bed: &Bed, k: &Kinematics, tip_x: f64) -> Result<(f64, f64)
     Ok((x_a, x_b))
 }
 
-/// Band edges of [`awake_by_distance`], m: where sleeping soil stays asleep during a pass.
-pub const AWAKE_BAND_EDGES_M: [f64; 6] = [0.0, 0.1, 0.2, 0.3, 0.4, 0.6];
-
-/// For each band of plan distance (x, y) from the tip of tool `tool` between consecutive
-/// `edges_m`, and one beyond the last edge: (awake, all) particles. Where the pass's
-/// disturbance stops waking soil (issue 21: what sleeping could save, and where).
-pub fn awake_by_distance(sim: &Simulation, tool: usize, edges_m: &[f64]) -> Vec<(usize, usize)> {
-    let tip = sim.meshes()[tool].torque_reference;
-    let mut bands = vec![(0, 0); edges_m.len()];
-    for (i, x) in sim.particles().position.iter().enumerate() {
-        let d = ((x.x - tip.x).powi(2) + (x.y - tip.y).powi(2)).sqrt();
-        // The band whose lower edge is the last one at or below d.
-        let Some(b) = edges_m.iter().rposition(|&e| e <= d) else {
-            continue;
-        };
-        bands[b].1 += 1;
-        bands[b].0 += usize::from(!sim.is_asleep(i));
-    }
-    bands
-}
-
 /// Runs (or resumes) a tool pass. `parts` labels each triangle of `mesh` with its tool part
 /// (empty: no split). `resume` is where the pass checkpoints; `None` disables it.
 /// `observer` receives a [`PassEvent`] after every save interval.
@@ -369,7 +347,7 @@ fn start_positions(bed: &Bed, pass: &PassSettings) -> Result<Vec<Vec3>> {
 }
 
 /// The pass's checkpoint if it is this case's, else a fresh pass: the bed (or its half) with
-/// the tool outside its entry wall and the pass's own step, rolling model and sleep settings;
+/// the tool outside its entry wall and the pass's own step and rolling model;
 /// and for a fresh pass where its soil starts.
 #[allow(clippy::too_many_arguments)]
 fn start_or_resume(
@@ -414,7 +392,6 @@ fn start_or_resume(
     if let Some(m) = pass.rolling_model {
         sim.set_rolling_model(m);
     }
-    sim.set_sleep(pass.sleep)?;
     let state = PassState {
         case,
         sim,
@@ -512,32 +489,15 @@ fn record(
     let dt = state.sim.config().time_step;
     let mut f = Vec3::zeros();
     let mut tq = Vec3::zeros();
-    let mut awake = 0.0;
     let mut part_f = [Vec3::zeros(); 3];
     let t0 = state.sim.time();
     let mid = k.cloud_time();
     let in_cloud = t0 <= mid && mid < t0 + steps as f64 * dt;
-    if let Some(w) = &pass.active_window {
-        // The window around the tool as it is now; it moves k.speed · save interval per
-        // record, far less than any useful margin ahead.
-        let front = state.sim.meshes()[tool_index].torque_reference.x;
-        let far = 1e3;
-        // Everything outside is frozen once, at the first record; afterwards the window only
-        // releases.
-        state.sim.set_active_region(
-            Some(ActiveRegion {
-                lo: Vec3::new(-far, -far, -far),
-                hi: Vec3::new(front + 1e-3 * w.ahead_mm, far, far),
-            }),
-            state.samples.is_empty(),
-        );
-    }
     for _ in 0..steps {
         state.sim.step()?;
         let m = &state.sim.meshes()[tool_index];
         f += m.force;
         tq += m.torque;
-        awake += 1.0 - state.sim.asleep_count() as f64 / state.sim.particles().len() as f64;
         for (t, part) in m.triangle_force.iter().zip(parts) {
             part_f[part.index()] += t;
         }
@@ -560,7 +520,6 @@ fn record(
         force_n: (f / n).into(),
         torque_nm: (tq / n).into(),
         tool_x_m: m.torque_reference.x,
-        awake_fraction: awake / n,
         part_force_n: (!parts.is_empty()).then(|| part_f.map(|p| (p / n).into())),
     })
 }

@@ -14,8 +14,6 @@ pub struct ForceSample {
     pub torque_nm: [f64; 3],
     /// Tool tip position along travel, m.
     pub tool_x_m: f64,
-    /// Mean fraction of the particles awake (1 without sleeping particles).
-    pub awake_fraction: f64,
     /// Mean force on each part of the tool ([`ToolPart::ALL`] order), N; none for a tool
     /// without parts (an STL design, a plate).
     #[serde(default)]

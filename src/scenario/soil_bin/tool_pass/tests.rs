@@ -66,7 +66,6 @@ pub(crate) fn records(seed: u64) -> Vec<ForceSample> {
                 force_n: [-(1000.0 + v), 3.0, -200.0 + 0.3 * v],
                 torque_nm: [0.0, 50.0, 0.0],
                 tool_x_m: i as f64 * 0.01,
-                awake_fraction: 1.0,
                 part_force_n: None,
             }
         })
