@@ -7,6 +7,7 @@
 //! (`src/cli/`) belongs to the binary, not to this library.
 
 pub mod calibration;
+pub mod cases;
 pub mod dem;
 pub mod design;
 pub mod error;

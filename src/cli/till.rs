@@ -2,24 +2,16 @@
 
 use super::bed::{BedArgs, bed_for, bed_of};
 use super::executor::ExecutorArgs;
-use super::run_case::{PASS_FORMAT, PassCase};
 use anyhow::Context;
-use std::collections::HashMap;
+use indicatif::ProgressBar;
 use std::path::{Path, PathBuf};
-use subsoil::design::{Design, build_mesh, build_tool, features, load_design};
-use subsoil::experiment::{Executor, Lookup, ResultCache, SlurmExecutor};
-use subsoil::scenario::soil_bin::bed::Bed;
-use subsoil::scenario::soil_bin::comparison::ComparisonPreset;
-use subsoil::scenario::soil_bin::outputs::{
-    AwakeRow, FinishedCase, VtkSeriesWriter, finished_case, read_forces_csv,
-    write_awake_by_distance, write_particles, write_stored_pass, write_till_outputs,
+use subsoil::design::load_design;
+use subsoil::experiment::{Executor, ResultCache};
+use subsoil::scenario::soil_bin::spec::{BinSpec, UntilSteady};
+use subsoil::scenario::soil_bin::study::{
+    self, BedSource, CaseOptions, Comparison, ComparisonCases, StudyEvent,
 };
-use subsoil::scenario::soil_bin::pass_case::{PassRun, StoredPass};
-use subsoil::scenario::soil_bin::spec::{BedSpec, BinSpec, PassSettings, UntilSteady};
-use subsoil::scenario::soil_bin::tool_pass::{
-    AWAKE_BAND_EDGES_M, ForceSample, PassEnd, PassEvent, TillResult, awake_by_distance,
-    pass_identity, run_tool_pass,
-};
+use subsoil::scenario::soil_bin::tool_pass::{PassEnd, PassEvent, TillResult};
 
 #[derive(clap::Args, Debug)]
 pub struct TillArgs {
@@ -72,171 +64,72 @@ impl PassCacheArgs {
     }
 }
 
-/// Runs one case into `out` (or returns the finished result found there).
-#[allow(clippy::too_many_arguments)]
-pub fn run_case(
-    bed: &Bed,
-    pass: &PassSettings,
-    design_path: &Path,
-    speed_kmh: f64,
-    out: &Path,
-    vtk: bool,
-    force: bool,
-    passes: &ResultCache,
-) -> anyhow::Result<TillResult> {
-    let design = load_design(design_path)?;
-    let (mesh, parts) = build_tool(&design)?;
-    let inputs = pass_identity(
-        bed,
-        pass,
-        design.name(),
-        &mesh,
-        design.working_depth_m(),
-        speed_kmh,
-    );
-    let summary = out.join("summary.json");
-    if !force {
-        match finished_case(out, &inputs) {
-            FinishedCase::Reusable { result, note } => {
-                eprintln!(
-                    "{}: finished earlier, reusing {}",
-                    result.design,
-                    summary.display()
-                );
-                if let Some(n) = note {
-                    eprintln!("warning: {}: {n}", result.design);
-                }
-                // A case folder from before the result cache (or a fresh clone's): the cache
-                // gets it too, so a design search on this bed finds it.
-                if !passes.is_finished::<PassRun>(&inputs.key)
-                    && let Ok(samples) = read_forces_csv(&out.join("forces.csv"))
-                {
-                    let stored = StoredPass {
-                        result: (*result).clone(),
-                        samples,
-                    };
-                    if let Err(e) = passes.put::<PassRun>(&inputs.key, Ok(&stored)) {
-                        eprintln!("warning: pass not stored in the result cache: {e}");
-                    }
-                }
-                return Ok(*result);
-            }
-            FinishedCase::Stale(done) => eprintln!(
-                "{}: {} is of other inputs (the design, the bed, its preset or the speed changed since): running it again",
-                done.design,
-                summary.display()
-            ),
-            FinishedCase::None => {}
-        }
-    }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    // Another command (a comparison elsewhere, a design search) may have run this very pass.
-    if !force && !vtk {
-        match passes.get::<PassRun>(&inputs.key)? {
-            Lookup::Hit(stored) => {
-                let stored = stored.relabelled(&bed.spec.name);
-                write_stored_pass(out, &stored)?;
-                eprintln!(
-                    "{} at {speed_kmh} km/h: taken from the result cache {} (summary and forces written; pictures are drawn only when the pass runs)",
-                    design.name(),
-                    passes
-                        .dir()
-                        .map(|d| d.display().to_string())
-                        .unwrap_or_default()
-                );
-                return Ok(stored.result);
-            }
-            Lookup::Corrupt(why) => eprintln!("warning: {why}"),
-            Lookup::Failed(_) | Lookup::Miss => {}
-        }
-    }
-    let pb = super::progress_bar(1000, "‰ of the pass");
-    pb.set_message(format!("{} at {speed_kmh} km/h", design.name()));
-    let mut vtk_writer = if vtk {
-        Some(VtkSeriesWriter::new(&out.join("vtk"))?)
-    } else {
-        None
-    };
-    let vtk_every = bed.spec.preset.vtk_interval_s;
-    let mut next_vtk = 0.0;
-    let mut awake_rows = Vec::new();
-    let mut vtk_error: Option<subsoil::Error> = None;
-    let started = std::time::Instant::now();
-    let observer = |PassEvent::Sample {
-                        sim,
-                        sample: s,
-                        t_end,
-                    }: PassEvent<'_>| {
-        pb.set_position((1000.0 * s.t_s / t_end) as u64);
-        let rate = sim.step_count() as f64 / started.elapsed().as_secs_f64().max(1e-9);
-        pb.set_message(format!(
-            "t {:.3} s, {:.0} steps/s, draft {:.0} N",
-            s.t_s, rate, -s.force_n[0]
-        ));
-        if sim.sleep_settings().is_some() {
-            let tool = sim.meshes().len() - 1;
-            awake_rows.push(AwakeRow {
-                t_s: s.t_s,
-                tool_x_m: s.tool_x_m,
-                wall_s: started.elapsed().as_secs_f64(),
-                bands: awake_by_distance(sim, tool, &AWAKE_BAND_EDGES_M),
-            });
-        }
-        if let Some(w) = vtk_writer.as_mut()
-            && s.t_s + 1e-12 >= next_vtk
-        {
-            next_vtk += vtk_every;
-            if let Err(e) = w.write(sim) {
-                vtk_error.get_or_insert(e);
-            }
-        }
-    };
-    let outcome = run_tool_pass(
-        bed,
-        pass,
-        design.name(),
-        &mesh,
-        &parts,
-        design.working_depth_m(),
-        speed_kmh,
-        Some(&out.join("resume.state")),
-        observer,
-    )
-    .with_context(|| format!("tool pass of {} at {speed_kmh} km/h", design.name()))?;
-    pb.finish_and_clear();
-    for w in &outcome.warnings {
-        eprintln!("warning: {w}");
-    }
-    if let Some(e) = vtk_error {
-        eprintln!("warning: VTK output failed: {e}");
-    }
-    write_particles(&out.join("final_particles.vtp"), &outcome.sim)?;
-    write_till_outputs(out, &outcome)?;
-    if !awake_rows.is_empty() {
-        write_awake_by_distance(
-            &out.join("awake_by_distance.csv"),
-            &AWAKE_BAND_EDGES_M,
-            &awake_rows,
-        )?;
-    }
-    if let Err(e) = passes.put::<PassRun>(&inputs.key, Ok(&StoredPass::of(&outcome))) {
-        eprintln!("warning: pass not stored in the result cache: {e}");
-    }
-    Ok(outcome.result)
+/// The CLI's observer of a study: notes and warnings on stderr, the running pass on a
+/// progress bar (created when a pass starts, cleared when a case finishes).
+struct StudyWatcher {
+    bar: Option<ProgressBar>,
+    started: std::time::Instant,
 }
 
-fn default_case_dir(root: &Path, design: &str, speed: f64) -> PathBuf {
-    root.join(format!("{}-{}", design.to_lowercase(), speed))
+impl StudyWatcher {
+    fn new() -> Self {
+        StudyWatcher {
+            bar: None,
+            started: std::time::Instant::now(),
+        }
+    }
+
+    fn observe(&mut self, e: StudyEvent<'_>) {
+        match e {
+            StudyEvent::Note(n) => self.line(&n),
+            StudyEvent::Warning(w) => self.line(&format!("warning: {w}")),
+            StudyEvent::Bed(e) => {
+                let bar = self.bar("‰ of the stage");
+                super::log_event(bar, &e);
+            }
+            StudyEvent::Pass(PassEvent::Sample { sim, sample, t_end }) => {
+                if self.bar.is_none() {
+                    self.started = std::time::Instant::now();
+                }
+                let elapsed = self.started.elapsed().as_secs_f64().max(1e-9);
+                let bar = self.bar("‰ of the pass");
+                bar.set_position((1000.0 * sample.t_s / t_end) as u64);
+                bar.set_message(format!(
+                    "t {:.3} s, {:.0} steps/s, draft {:.0} N",
+                    sample.t_s,
+                    sim.step_count() as f64 / elapsed,
+                    -sample.force_n[0]
+                ));
+            }
+            StudyEvent::Finished(_) => {
+                if let Some(b) = self.bar.take() {
+                    b.finish_and_clear();
+                }
+            }
+        }
+    }
+
+    fn bar(&mut self, unit: &str) -> &ProgressBar {
+        self.bar
+            .get_or_insert_with(|| super::progress_bar(1000, unit))
+    }
+
+    fn line(&self, text: &str) {
+        match &self.bar {
+            Some(b) => b.println(text),
+            None => eprintln!("{text}"),
+        }
+    }
 }
 
-/// A comparison's case folder: `<design>-<speed>` on bed seed 1, `<design>-<speed>-seed<n>`
-/// on another.
-fn compare_case_dir(root: &Path, design: &str, speed: f64, seed: u64) -> PathBuf {
-    let dir = default_case_dir(root, design, speed);
-    if seed == 1 {
-        dir
-    } else {
-        PathBuf::from(format!("{}-seed{seed}", dir.display()))
+/// Warns, for each design, of its features smaller than the preset's grains.
+fn warn_unresolved(unresolved: &[(String, String)], spec: &BinSpec) {
+    for (design, what) in unresolved {
+        eprintln!(
+            "warning: {design}: {what} below the {} preset's {:.0} mm grains: not resolved",
+            spec.name(),
+            2e3 * spec.bed.radius()
+        );
     }
 }
 
@@ -248,26 +141,33 @@ pub fn run(a: TillArgs) -> anyhow::Result<()> {
     let design = load_design(&a.design)?;
     let (mut spec, bed) = bed_for(&a.bed)?;
     let design_list = [(a.design.clone(), design.clone())];
-    unresolved_features(&design_list, &bed.spec);
+    warn_unresolved(
+        &study::unresolved_features(&design_list, spec.bed.radius()),
+        &spec,
+    );
     if let Some(se_fraction) = a.until_steady {
         let u = UntilSteady { se_fraction };
         u.validate("--until-steady")?;
         spec.pass.until_steady = Some(u);
     }
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| default_case_dir(Path::new("results/till"), design.name(), a.speed_kmh));
-    let r = run_case(
+    let out = a.out.clone().unwrap_or_else(|| {
+        study::case_dir(Path::new("results/till"), design.name(), a.speed_kmh, 1)
+    });
+    let mut watch = StudyWatcher::new();
+    let r = study::run_case(
         &bed,
         &spec.pass,
         &a.design,
         a.speed_kmh,
         &out,
-        !a.no_vtk,
-        a.force,
+        CaseOptions {
+            vtk: !a.no_vtk,
+            force: a.force,
+        },
         &a.cache.cache(),
-    )?;
+        |e: StudyEvent<'_>| watch.observe(e),
+    )
+    .with_context(|| format!("tool pass of {} at {} km/h", design.name(), a.speed_kmh))?;
     if a.bed.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
@@ -390,110 +290,60 @@ pub fn compare(a: CompareArgs) -> anyhow::Result<()> {
     }
     let spec = super::bed::spec_for(&a.bed)?;
     let seeds = compare_seeds(&a, &spec)?;
-    if a.report_only {
-        let root = a
-            .out
-            .clone()
-            .unwrap_or_else(|| PathBuf::from("results/compare").join(spec.name()));
-        let mut cases = Vec::new();
-        let mut series = Vec::new();
-        for &seed in &seeds {
-            for (_, d) in &designs {
-                for &speed in &a.speeds_kmh {
-                    let dir = compare_case_dir(&root, d.name(), speed, seed);
-                    let (r, s) = subsoil::scenario::soil_bin::outputs::read_case(&dir).with_context(|| {
-                        format!(
-                            "--report-only: {} at {speed} km/h on bed {seed} is not finished in {}; run compare without --report-only",
-                            d.name(),
-                            dir.display()
-                        )
-                    })?;
-                    cases.push(r);
-                    series.push(s);
-                }
-            }
-        }
-        let unresolved = unresolved_features(&designs, &spec.bed);
-        return report_comparison(
-            &a,
-            &root,
-            ComparisonPreset {
-                name: spec.name(),
-                note: &spec.bed.preset.note,
-            },
-            &cases,
-            &series,
-            &unresolved,
-            started,
-        );
-    }
-    let passes = a.cache.cache();
-    let beds = seeds
-        .iter()
-        .map(|&seed| bed_of(&a.bed, &spec, seed))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let bed = &beds[0];
     let root = a
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from("results/compare").join(&bed.spec.name));
-    if let Executor::Slurm(slurm) = &executor {
-        // The unfinished passes as one job array; then the loop below reuses every case.
-        submit_passes(slurm, &a, &spec, &beds, &designs, &root, &passes)?;
-    }
-    let mut cases = Vec::new();
-    let mut series = Vec::new();
-    for bed in &beds {
-        for (path, d) in &designs {
-            for &speed in &a.speeds_kmh {
-                let dir = compare_case_dir(&root, d.name(), speed, bed.seed);
-                let r = run_case(bed, &spec.pass, path, speed, &dir, a.vtk, a.force, &passes)?;
-                if !a.bed.json {
-                    print_result(&r);
+        .unwrap_or_else(|| PathBuf::from("results/compare").join(spec.name()));
+    let source = BedSource {
+        bin: a.bed.bin.clone(),
+        preset: a.bed.preset.clone(),
+        soil: a.bed.soil.clone(),
+        beds: a.bed.beds.clone(),
+    };
+    let comparison = Comparison {
+        spec: &spec,
+        source: &source,
+        designs: &designs,
+        speeds_kmh: &a.speeds_kmh,
+        root: &root,
+    };
+    warn_unresolved(&comparison.unresolved_features(), &spec);
+    let cases = if a.report_only {
+        comparison
+            .read(&seeds)
+            .context("--report-only: run compare without it first")?
+    } else {
+        let beds = seeds
+            .iter()
+            .map(|&seed| bed_of(&a.bed, &spec, seed))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let slurm = match &executor {
+            Executor::Slurm(s) => Some(s),
+            Executor::Local => None,
+        };
+        let mut watch = StudyWatcher::new();
+        let json = a.bed.json;
+        comparison.run(
+            &beds,
+            CaseOptions {
+                vtk: a.vtk,
+                force: a.force,
+            },
+            &a.cache.cache(),
+            slurm,
+            |e: StudyEvent<'_>| match e {
+                StudyEvent::Finished(r) => {
+                    watch.observe(StudyEvent::Finished(r));
+                    if !json {
+                        print_result(r);
+                    }
                 }
-                cases.push(r);
-                // Every finished case keeps its records; they pair the designs on each bed.
-                let forces = dir.join("forces.csv");
-                series.push(
-                    read_forces_csv(&forces)
-                        .with_context(|| format!("reading {}", forces.display()))?,
-                );
-            }
-        }
-    }
-    let unresolved = unresolved_features(&designs, &bed.spec);
-    report_comparison(
-        &a,
-        &root,
-        ComparisonPreset {
-            name: &bed.spec.name,
-            note: &spec.bed.preset.note,
-        },
-        &cases,
-        &series,
-        &unresolved,
-        started,
-    )
-}
-
-/// Each design's features smaller than the preset's grain diameter, warned about on stderr.
-fn unresolved_features(designs: &[(PathBuf, Design)], spec: &BedSpec) -> Vec<(String, String)> {
-    let diameter_mm = 2e3 * spec.radius();
-    designs
-        .iter()
-        .filter_map(|(_, d)| {
-            let below = features::unresolved(d, diameter_mm);
-            (!below.is_empty()).then(|| {
-                let what = features::describe(&below);
-                eprintln!(
-                    "warning: {}: {what} below the {} preset's {diameter_mm:.0} mm grains: not resolved",
-                    d.name(),
-                    spec.name
-                );
-                (d.name().to_string(), what)
-            })
-        })
-        .collect()
+                e => watch.observe(e),
+            },
+        )?
+    };
+    comparison.report(&cases)?;
+    report_comparison(&a, &root, spec.name(), &cases, started)
 }
 
 /// What `subsoil compare --json` prints.
@@ -504,24 +354,19 @@ struct CompareDoc<'a> {
     wall_s: f64,
 }
 
-/// Writes the comparison of `cases` into `root` and prints it (or, with `--json`, the cases).
+/// Prints the comparison written into `root` (or, with `--json`, the cases).
 fn report_comparison(
     a: &CompareArgs,
     root: &Path,
-    preset: ComparisonPreset<'_>,
-    cases: &[TillResult],
-    series: &[Vec<ForceSample>],
-    unresolved: &[(String, String)],
+    preset: &str,
+    cases: &ComparisonCases,
     started: std::time::Instant,
 ) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
-    subsoil::scenario::soil_bin::comparison::write_comparison(
-        root, &preset, cases, series, unresolved,
-    )?;
     if a.bed.json {
         let doc = CompareDoc {
-            preset: preset.name,
-            cases,
+            preset,
+            cases: &cases.cases,
             wall_s,
         };
         println!("{}", serde_json::to_string_pretty(&doc)?);
@@ -554,70 +399,4 @@ fn compare_seeds(a: &CompareArgs, spec: &BinSpec) -> anyhow::Result<Vec<u64>> {
         return Ok(vec![seed]);
     }
     Ok(spec.plan.bed_seeds.clone().unwrap_or_else(|| vec![1]))
-}
-
-/// The passes of `compare` not finished in `root` as one Slurm job array of `run-case`
-/// ([`PassCase`]); returns when each has its `summary.json` (or an error naming the ones that
-/// kept failing).
-fn submit_passes(
-    slurm: &SlurmExecutor,
-    a: &CompareArgs,
-    spec: &BinSpec,
-    beds: &[Bed],
-    designs: &[(PathBuf, Design)],
-    root: &Path,
-    passes: &ResultCache,
-) -> anyhow::Result<()> {
-    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
-    let work = slurm.work_dir(root);
-    let mut pending = Vec::new();
-    let mut finished_when = HashMap::new();
-    for bed in beds {
-        for (path, d) in designs {
-            let mesh = build_mesh(d)?;
-            for &speed in &a.speeds_kmh {
-                let dir = compare_case_dir(root, d.name(), speed, bed.seed);
-                let inputs =
-                    pass_identity(bed, &spec.pass, d.name(), &mesh, d.working_depth_m(), speed);
-                if matches!(finished_case(&dir, &inputs), FinishedCase::Reusable { .. }) {
-                    continue;
-                }
-                // A pass in the result cache needs no task: its folder is written here.
-                if !a.vtk
-                    && let Ok(Lookup::Hit(stored)) = passes.get::<PassRun>(&inputs.key)
-                {
-                    write_stored_pass(&dir, &stored.relabelled(&bed.spec.name))?;
-                    continue;
-                }
-                let id = dir
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                pending.push((
-                    id.clone(),
-                    PassCase {
-                        format: PASS_FORMAT.into(),
-                        bin: abs(&a.bed.bin),
-                        preset: a.bed.preset.clone(),
-                        seed: bed.seed,
-                        soil: a.bed.soil.as_deref().map(abs),
-                        beds: abs(&a.bed.beds),
-                        design: abs(path),
-                        speed_kmh: speed,
-                        out: abs(&dir),
-                        vtk: a.vtk,
-                        cache: (!a.cache.no_cache).then(|| abs(&a.cache.cache)),
-                    },
-                ));
-                finished_when.insert(id, (dir, inputs));
-            }
-        }
-    }
-    let finished = |id: &str| {
-        finished_when.get(id).is_some_and(|(dir, inputs)| {
-            matches!(finished_case(dir, inputs), FinishedCase::Reusable { .. })
-        })
-    };
-    slurm.fill(&work, pending, &finished, &|n| eprintln!("{n}"))?;
-    Ok(())
 }

@@ -12,5 +12,6 @@ pub mod pass_case;
 pub mod spec;
 pub mod steady_rule;
 pub mod steady_window;
+pub mod study;
 pub mod symmetry;
 pub mod tool_pass;
