@@ -53,17 +53,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             while sim.time() < 0.1 {
                 sim.step()?;
             }
-            let x0 = sim.particles().position[0].x;
+            let x0 = sim.particles().position()[0].x;
             let t0 = sim.time();
             while sim.time() < t0 + 0.5 {
                 sim.step()?;
             }
-            let creep = (sim.particles().position[0].x - x0) / (sim.time() - t0);
+            let creep = (sim.particles().position()[0].x - x0) / (sim.time() - t0);
             let name = serde_json::to_value(model)?;
             println!(
                 "{},{fraction},{tan},{creep:.4e},{:.4e}",
                 name.as_str().unwrap_or("?"),
-                sim.particles().omega[0].y
+                sim.particles().omega()[0].y
             );
         }
     }

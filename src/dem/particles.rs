@@ -5,40 +5,91 @@ use crate::dem::mesh::Vec3;
 use crate::error::{Error, Result};
 
 /// Every sphere in the simulation. Index order may change between neighbour-list builds;
-/// `id` is permanent.
+/// `id` is permanent. Read through the accessors; only the simulation writes (its typed
+/// edits keep mass, materials and what depends on them consistent).
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct Particles {
     /// Centre positions, m.
-    pub position: Vec<Vec3>,
+    pub(crate) position: Vec<Vec3>,
     /// Velocities, m/s.
-    pub velocity: Vec<Vec3>,
+    pub(crate) velocity: Vec<Vec3>,
     /// Angular velocities, rad/s.
-    pub omega: Vec<Vec3>,
+    pub(crate) omega: Vec<Vec3>,
     /// Forces of the last evaluation, N.
-    pub force: Vec<Vec3>,
+    pub(crate) force: Vec<Vec3>,
     /// Torques of the last evaluation, N·m (under implicit rolling without the rolling
     /// friction, which `rolling_limit` bounds).
-    pub torque: Vec<Vec3>,
+    pub(crate) torque: Vec<Vec3>,
     /// Rolling limits `Σ μ_r F_n R` of the last evaluation, N·m, under implicit rolling
     /// (`crate::dem::contact::rolling::dry_spin`); zero under the explicit models. Stored by
     /// the checkpoint's own record, not with the particles.
     #[serde(skip)]
-    pub rolling_limit: Vec<f64>,
+    pub(crate) rolling_limit: Vec<f64>,
     /// Radii, m.
-    pub radius: Vec<f64>,
+    pub(crate) radius: Vec<f64>,
     /// Masses, kg.
-    pub mass: Vec<f64>,
+    pub(crate) mass: Vec<f64>,
     /// Material index into the simulation's `MaterialSet`.
-    pub material: Vec<u16>,
+    pub(crate) material: Vec<u16>,
     /// Free user tag (a scenario may store a layer, a marker flag, a group...).
-    pub tag: Vec<u32>,
+    pub(crate) tag: Vec<u32>,
     /// Permanent particle identifier (creation order).
-    pub id: Vec<u32>,
+    pub(crate) id: Vec<u32>,
     /// Identifier the next pushed particle gets.
-    pub next_id: u32,
+    pub(crate) next_id: u32,
 }
 
 impl Particles {
+    /// Centre positions, m.
+    pub fn position(&self) -> &[Vec3] {
+        &self.position
+    }
+
+    /// Velocities, m/s.
+    pub fn velocity(&self) -> &[Vec3] {
+        &self.velocity
+    }
+
+    /// Angular velocities, rad/s.
+    pub fn omega(&self) -> &[Vec3] {
+        &self.omega
+    }
+
+    /// Forces of the last evaluation, N.
+    pub fn force(&self) -> &[Vec3] {
+        &self.force
+    }
+
+    /// Torques of the last evaluation, N·m.
+    pub fn torque(&self) -> &[Vec3] {
+        &self.torque
+    }
+
+    /// Radii, m.
+    pub fn radius(&self) -> &[f64] {
+        &self.radius
+    }
+
+    /// Masses, kg.
+    pub fn mass(&self) -> &[f64] {
+        &self.mass
+    }
+
+    /// Material indices.
+    pub fn material(&self) -> &[u16] {
+        &self.material
+    }
+
+    /// Tags.
+    pub fn tag(&self) -> &[u32] {
+        &self.tag
+    }
+
+    /// Permanent identifiers.
+    pub fn id(&self) -> &[u32] {
+        &self.id
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.position.len()

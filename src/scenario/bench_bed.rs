@@ -189,7 +189,7 @@ pub fn bed_from_dump(model: &SoilModel, path: &Path) -> Result<Simulation> {
     rows.sort_by(|p, q| p[0].total_cmp(&q[0]));
     for r in &rows {
         let i = sim.add_particle(Vec3::new(r[2], r[3], r[4]), r[1], 0, 0)?;
-        sim.particles_mut().velocity[i] = Vec3::new(r[5], r[6], r[7]);
+        sim.set_velocity(i, Vec3::new(r[5], r[6], r[7]))?;
     }
     if sim.particles().is_empty() {
         return Err(bad("the dump holds no atoms".into()));

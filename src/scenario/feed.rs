@@ -216,7 +216,7 @@ impl MeteredFeed {
             }
             let Some(p) = found else { break };
             let i = sim.add_particle(p, r, s.material, s.tag)?;
-            sim.particles_mut().velocity[i] = s.velocity;
+            sim.set_velocity(i, s.velocity)?;
             obstacles.push((p, r));
             self.report.fed += 1;
             inserted += 1;

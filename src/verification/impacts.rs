@@ -101,8 +101,8 @@ pub(crate) fn sphere_on_wall(
     let mut sim = system(vec![m, rigid()], c, dt, 10.0 * r + 1.0)?;
     sim.add_particle(Vec3::new(0.0, 0.0, r * 1.0001), r, 0, 0)?;
     sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::z(), 1));
-    sim.particles_mut().velocity[0] = v;
-    sim.particles_mut().omega[0] = w;
+    sim.set_velocity(0, v)?;
+    sim.set_spin(0, w)?;
     run_impact(&mut sim, |s| {
         s.particles().radius[0] - s.particles().position[0].z
     })
@@ -124,10 +124,10 @@ pub(crate) fn sphere_on_sphere(
     let gap = 1e-4 * r0.min(r1);
     sim.add_particle(Vec3::new(-r0 - gap / 2.0, 0.0, 0.0), r0, 0, 0)?;
     sim.add_particle(Vec3::new(r1 + gap / 2.0, 0.0, 0.0), r1, 1, 0)?;
-    sim.particles_mut().velocity[0] = v[0];
-    sim.particles_mut().velocity[1] = v[1];
-    sim.particles_mut().omega[0] = w[0];
-    sim.particles_mut().omega[1] = w[1];
+    for k in 0..2 {
+        sim.set_velocity(k, v[k])?;
+        sim.set_spin(k, w[k])?;
+    }
     run_impact(&mut sim, |s| {
         s.particles().radius[0] + s.particles().radius[1]
             - (s.particles().position[0] - s.particles().position[1]).norm()

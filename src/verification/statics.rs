@@ -96,8 +96,8 @@ fn rolling_deceleration(model: RollingModel) -> Result<CaseResult> {
     let mut sim = sphere_at_rest_on_floor(&m, r, mu_r, 0.1, model, Vec3::new(0.0, 0.0, -g))?;
     let v0 = 0.5;
     let arm = sim.particles().position[0].z;
-    sim.particles_mut().velocity[0] = Vec3::new(v0, 0.0, 0.0);
-    sim.particles_mut().omega[0] = Vec3::new(0.0, v0 / arm, 0.0);
+    sim.set_velocity(0, Vec3::new(v0, 0.0, 0.0))?;
+    sim.set_spin(0, Vec3::new(0.0, v0 / arm, 0.0))?;
     let (t1, t2) = (0.02, 0.2);
     let mut v1 = 0.0;
     while sim.time() < t2 {

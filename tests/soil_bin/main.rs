@@ -50,8 +50,8 @@ fn saved_bed_loads_back_identical() {
     let loaded = Bed::load(&Bed::cache_path(&bed_dir(), "tiny", 7)).unwrap();
     assert_eq!(loaded.sim.particles().len(), bed.sim.particles().len());
     assert_eq!(
-        loaded.sim.particles().position,
-        bed.sim.particles().position
+        loaded.sim.particles().position(),
+        bed.sim.particles().position()
     );
     assert_eq!(loaded.model, bed.model);
 }
@@ -98,7 +98,8 @@ fn a_pass_is_reused_only_for_the_same_inputs() {
     let mut edited = mesh.clone();
     edited.vertices[3].z += 1e-4;
     let mut rebuilt = bed.clone();
-    rebuilt.sim.particles_mut().position[0].x += 1e-9;
+    let v = rebuilt.sim.particles().velocity()[0] + Vec3::new(1e-9, 0.0, 0.0);
+    rebuilt.sim.set_velocity(0, v).unwrap();
     for (what, other) in [
         (
             "tool geometry",
@@ -174,8 +175,8 @@ fn bed_layers_sit_in_their_bands_near_their_densities() {
             bands[k]
         );
         let mut z: Vec<f64> = (0..bed.sim.particles().len())
-            .filter(|&i| layer_of(bed.sim.particles().tag[i]) as usize == k)
-            .map(|i| -bed.sim.particles().position[i].z)
+            .filter(|&i| layer_of(bed.sim.particles().tag()[i]) as usize == k)
+            .map(|i| -bed.sim.particles().position()[i].z)
             .collect();
         z.sort_by(|a, b| a.total_cmp(b));
         let median = z[z.len() / 2];
@@ -187,7 +188,7 @@ fn bed_layers_sit_in_their_bands_near_their_densities() {
         );
     }
     assert!(
-        bed.sim.particles().position.iter().all(|p| p.z < 0.01),
+        bed.sim.particles().position().iter().all(|p| p.z < 0.01),
         "surface trimmed at z = 0"
     );
 }
@@ -573,7 +574,7 @@ fn a_tiled_bed_is_its_source_repeated_in_plan_with_the_seams_settled() {
     );
     // Each quarter holds one copy, markers included, and nothing left the bin.
     for (qx, qy) in [(false, false), (false, true), (true, false), (true, true)] {
-        let here = |i: &usize| (p.position[*i].x > 0.4) == qx && (p.position[*i].y > 0.0) == qy;
+        let here = |i: &usize| (p.position()[*i].x > 0.4) == qx && (p.position()[*i].y > 0.0) == qy;
         let count = (0..p.len()).filter(here).count();
         assert!(
             count.abs_diff(n) < n / 50,
@@ -581,18 +582,18 @@ fn a_tiled_bed_is_its_source_repeated_in_plan_with_the_seams_settled() {
         );
         let markers = (0..p.len())
             .filter(here)
-            .filter(|&i| p.tag[i] & MARKER_BIT != 0)
+            .filter(|&i| p.tag()[i] & MARKER_BIT != 0)
             .count();
         assert!(markers > 0, "quarter {qx} {qy} has marker columns");
     }
     assert!(
-        p.position
+        p.position()
             .iter()
-            .zip(&p.radius)
+            .zip(p.radius())
             .all(|(x, r)| { x.x > -0.1 * r && x.x < 0.8 + 0.1 * r && x.y.abs() < 0.36 + 0.1 * r })
     );
     // The seams settled, the layers are the source's.
-    let mass = p.mass.iter().sum::<f64>() / p.len() as f64;
+    let mass = p.mass().iter().sum::<f64>() / p.len() as f64;
     assert!(p.kinetic_energy() / (p.len() as f64) < 0.5 * mass * 0.005f64.powi(2));
     assert_eq!(tiled.bed_depth_m, source.bed_depth_m);
     for (a, b) in tiled.layers.iter().zip(&source.layers) {
@@ -600,7 +601,7 @@ fn a_tiled_bed_is_its_source_repeated_in_plan_with_the_seams_settled() {
         assert!(rel.abs() < 0.03, "{}: {rel:+.3}", a.name);
     }
     let again = prepared_bed(&spec.bed, 7, &bed_dir(), |_| {}).unwrap();
-    assert_eq!(again.sim.particles().position, p.position);
+    assert_eq!(again.sim.particles().position(), p.position());
 }
 
 #[test]
@@ -675,12 +676,12 @@ fn a_bed_tiled_with_its_copies_shifted_keeps_a_whole_copy_on_the_plane_of_travel
     let lost = 2 * n - p.len();
     assert!(p.len() < 2 * n && lost < n / 10, "{} of {}", p.len(), 2 * n);
     // The middle copy is the source where it stood: as many grains within its width.
-    let middle = p.position.iter().filter(|x| x.y.abs() < 0.18).count();
+    let middle = p.position().iter().filter(|x| x.y.abs() < 0.18).count();
     assert!(middle.abs_diff(n) < n / 50, "{middle} of {n}");
     assert!(
-        p.position
+        p.position()
             .iter()
-            .zip(&p.radius)
+            .zip(p.radius())
             .all(|(x, r)| x.y.abs() < 0.36 + 0.1 * r)
     );
     // The bed file stores how it was tiled: another name with the same tiling finds this
@@ -702,13 +703,13 @@ fn a_bed_tiled_with_its_copies_shifted_keeps_a_whole_copy_on_the_plane_of_travel
         "{notes:?}"
     );
     assert_eq!(found.spec.name, "tiny-1x2-offset-again");
-    assert_eq!(found.sim.particles().position, p.position);
+    assert_eq!(found.sim.particles().position(), p.position());
     let moved = BinSpec::load(&bin, "tiny-1x2").unwrap();
     let remade = prepared_bed(&moved.bed, 7, &bed_dir(), |_| {}).unwrap();
     assert_eq!(remade.spec.tiling, moved.bed.tiling);
     assert_ne!(
-        remade.sim.particles().position,
-        first.sim.particles().position
+        remade.sim.particles().position(),
+        first.sim.particles().position()
     );
     // A shift of a whole copy or more is refused.
     let mut bad = presets.clone();

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 /// The opening half kick and drift of the coming step, done by the gather of the last step
 /// as soon as a particle's force was known (one pass over the particles fewer per step):
 /// the drifted state sits in the packed records, the particles keep the state at the end
-/// of the step. Dropped by `particles_mut` and by the set-up that follows any change of the
+/// of the step. Dropped by an edit of the particles and by the set-up that follows any change of the
 /// particle set or boundaries (`setup` packs the records afresh); used only with the
 /// settings it was made with.
 #[derive(Debug, Clone, Copy)]

@@ -430,10 +430,17 @@ impl Simulation {
         &self.meshes
     }
 
-    /// The moving meshes, to change their motion between steps (the neighbour list follows
-    /// a mesh's displacement; add meshes with [`Simulation::add_mesh`]).
-    pub fn meshes_mut(&mut self) -> &mut [MovingMesh] {
-        &mut self.meshes
+    /// Changes mesh `i`'s motion from the next step on (the neighbour list follows a mesh's
+    /// displacement; add meshes with [`Simulation::add_mesh`]). Its force records stay the
+    /// simulation's own.
+    pub fn set_mesh_motion(&mut self, i: usize, motion: crate::dem::surface::Motion) -> Result<()> {
+        let n = self.meshes.len();
+        let mesh = self
+            .meshes
+            .get_mut(i)
+            .ok_or_else(|| Error::field("mesh", "motion", format!("mesh {i} of {n}")))?;
+        mesh.motion = motion;
+        Ok(())
     }
 
     /// Adds a plane wall; returns its index.
@@ -456,17 +463,84 @@ impl Simulation {
         &self.particles
     }
 
-    /// The particles, to edit between steps (initial conditions, tags, a test's set-up);
-    /// forces are recomputed at the next step.
-    pub fn particles_mut(&mut self) -> &mut Particles {
-        // The forces, the next step's head start (see `Predicted`) and the wall flags came
-        // from the particles as they were.
+    /// After an edit of the particles between steps: the forces, the next step's head start
+    /// (see `Predicted`) and the wall flags came from the particles as they were, and are
+    /// recomputed at the next step.
+    fn particles_edited(&mut self) {
         self.forces_valid = false;
         self.scratch.predicted = None;
         self.scratch.wall_reach.invalidate();
         self.scratch.largest_radius = None;
         self.scratch.one_material = None;
-        &mut self.particles
+    }
+
+    /// Index check of the particle edits.
+    fn particle(&self, i: usize, what: &str) -> Result<()> {
+        if i < self.particles.len() {
+            Ok(())
+        } else {
+            Err(Error::field(
+                "particle",
+                what,
+                format!("particle {i} of {}", self.particles.len()),
+            ))
+        }
+    }
+
+    /// Sets particle `i`'s velocity, m/s (initial conditions, a test's kick).
+    pub fn set_velocity(&mut self, i: usize, velocity: Vec3) -> Result<()> {
+        self.particle(i, "velocity")?;
+        self.particles.velocity[i] = velocity;
+        self.particles_edited();
+        Ok(())
+    }
+
+    /// Sets particle `i`'s angular velocity, rad/s.
+    pub fn set_spin(&mut self, i: usize, omega: Vec3) -> Result<()> {
+        self.particle(i, "omega")?;
+        self.particles.omega[i] = omega;
+        self.particles_edited();
+        Ok(())
+    }
+
+    /// Sets particle `i`'s tag (a scenario's layer, marker or group: no physics, but an
+    /// edit like any other, so that a run with it steps as one without).
+    pub fn set_tag(&mut self, i: usize, tag: u32) -> Result<()> {
+        self.particle(i, "tag")?;
+        self.particles.tag[i] = tag;
+        self.particles_edited();
+        Ok(())
+    }
+
+    /// Gives particle `i` another material; its mass follows the new density.
+    pub fn set_material(&mut self, i: usize, material: usize) -> Result<()> {
+        self.particle(i, "material")?;
+        if material >= self.materials.len() {
+            return Err(Error::field(
+                "particle",
+                "material",
+                format!(
+                    "index {material} but only {} materials are defined",
+                    self.materials.len()
+                ),
+            ));
+        }
+        let r = self.particles.radius[i];
+        self.particles.material[i] = material as u16;
+        self.particles.mass[i] = self.materials.material(material).density * 4.0 / 3.0
+            * std::f64::consts::PI
+            * r.powi(3);
+        self.particles_edited();
+        Ok(())
+    }
+
+    /// Moves every particle by `shift`, m (a frame shifted with its walls: contacts and
+    /// their histories are unchanged).
+    pub fn translate_particles(&mut self, shift: Vec3) {
+        for p in &mut self.particles.position {
+            *p += shift;
+        }
+        self.particles_edited();
     }
 
     /// Pairs currently in the neighbour list.
@@ -701,4 +775,64 @@ fn morton(x: u64, y: u64, z: u64) -> u64 {
         (v | v << 2) & 0x1249_2492_4924_9249
     }
     spread(x) | spread(y) << 1 | spread(z) << 2
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::material::PairCoefficients;
+    use crate::dem::mesh::TriMesh;
+    use crate::dem::surface::Motion;
+
+    fn one_grain_and_a_plate() -> Simulation {
+        let set = crate::dem::material::test_soil(PairCoefficients {
+            restitution: 0.5,
+            static_friction: 0.5,
+            rolling_friction: 0.05,
+            surface_energy: 0.0,
+        });
+        let config = SimConfig::new(1e-6, 1e-3, Vec3::repeat(-0.1), Vec3::repeat(0.1));
+        let mut sim = Simulation::new(config, set).unwrap();
+        sim.add_particle(Vec3::zeros(), 0.0025, 0, 0).unwrap();
+        let plate = TriMesh::cuboid(Vec3::new(0.01, -0.01, -0.01), Vec3::new(0.02, 0.01, 0.01));
+        sim.add_mesh(MovingMesh::new(
+            "plate",
+            plate,
+            0,
+            Motion::Fixed,
+            Vec3::zeros(),
+        ));
+        sim.run(2).unwrap();
+        sim
+    }
+
+    #[test]
+    fn the_state_hash_sees_a_mesh_triangle_force() {
+        let a = one_grain_and_a_plate();
+        let mut b = a.clone();
+        assert_eq!(a.state_hash(), b.state_hash());
+        b.meshes[0].triangle_force[3].x += 1e-3;
+        assert_ne!(a.state_hash(), b.state_hash());
+    }
+
+    #[test]
+    fn a_typed_edit_checks_its_particle_and_keeps_the_mass_with_the_material() {
+        let mut sim = one_grain_and_a_plate();
+        let e = sim.set_velocity(1, Vec3::zeros()).unwrap_err().to_string();
+        assert!(e.contains("particle 1 of 1"), "{e}");
+        assert!(sim.set_material(0, sim.materials().len()).is_err());
+        assert!(sim.set_mesh_motion(1, Motion::Fixed).is_err());
+        let m = sim.materials().len() - 1;
+        sim.set_material(0, m).unwrap();
+        let r = sim.particles().radius()[0];
+        let expected =
+            sim.materials().material(m).density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        assert_eq!(sim.particles().mass()[0], expected);
+        let before = sim.particles().position()[0];
+        sim.translate_particles(Vec3::new(0.0, 0.0, 0.001));
+        assert_eq!(
+            sim.particles().position()[0],
+            before + Vec3::new(0.0, 0.0, 0.001)
+        );
+    }
 }

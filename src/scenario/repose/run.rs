@@ -399,12 +399,14 @@ impl HeapTest {
                         .map(|(p, r)| p.z + r)
                         .fold(0.0, f64::max);
                     lift_to = top + c.lift_clearance_diameters * d;
-                    sim.meshes_mut()[0].motion =
-                        Motion::ConstantVelocity(Vec3::new(0.0, 0.0, 1e-3 * c.lift_speed_mm_s));
+                    sim.set_mesh_motion(
+                        0,
+                        Motion::ConstantVelocity(Vec3::new(0.0, 0.0, 1e-3 * c.lift_speed_mm_s)),
+                    )?;
                     phase = Phase::Lift;
                 }
                 Phase::Lift if sim.meshes()[0].displacement.z >= lift_to => {
-                    sim.meshes_mut()[0].motion = Motion::Fixed;
+                    sim.set_mesh_motion(0, Motion::Fixed)?;
                     phase = Phase::Rest;
                     phase_end = sim.time();
                 }

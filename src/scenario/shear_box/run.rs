@@ -477,7 +477,7 @@ fn run_stress(
         let (f_lid, _) = steps(&mut sim, SERVO_STEPS)?;
         let s = f_lid.z / area(0.0);
         let vz = servo.speed(s, lid_height(&sim));
-        sim.meshes_mut()[LID].motion = Motion::ConstantVelocity(Vec3::new(0.0, 0.0, vz));
+        sim.set_mesh_motion(LID, Motion::ConstantVelocity(Vec3::new(0.0, 0.0, vz)))?;
         in_tolerance = if (s - sigma).abs() <= tol * sigma {
             in_tolerance + 1
         } else {
@@ -506,7 +506,7 @@ fn run_stress(
     let per_record = ((spec.record_interval_diameters * d / (v * dt) / SERVO_STEPS as f64).round()
         as u64)
         .max(1);
-    sim.meshes_mut()[FRAME].motion = Motion::ConstantVelocity(Vec3::new(v, 0.0, 0.0));
+    sim.set_mesh_motion(FRAME, Motion::ConstantVelocity(Vec3::new(v, 0.0, 0.0)))?;
     let mut vz = match sim.meshes()[LID].motion {
         Motion::ConstantVelocity(u) => u.z,
         Motion::Fixed => 0.0,
@@ -516,7 +516,7 @@ fn run_stress(
         let x_start = sim.meshes()[FRAME].displacement.x;
         let (mut force_sum, mut normal_sum) = (0.0, 0.0);
         for _ in 0..per_record {
-            sim.meshes_mut()[LID].motion = Motion::ConstantVelocity(Vec3::new(v, 0.0, vz));
+            sim.set_mesh_motion(LID, Motion::ConstantVelocity(Vec3::new(v, 0.0, vz)))?;
             let (f_lid, f_frame) = steps(&mut sim, SERVO_STEPS)?;
             let shift = sim.meshes()[FRAME].displacement.x;
             vz = servo.speed(f_lid.z / area(shift), lid_height(&sim));

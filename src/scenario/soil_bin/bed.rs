@@ -388,16 +388,14 @@ pub fn prepare_bed(
     sim.sort_spatially();
     let surface = median_column_top(&sim, 4.0 * r);
     let shift = Vec3::new(0.0, 0.0, -surface);
-    for p in &mut sim.particles_mut().position {
-        *p += shift;
-    }
+    sim.translate_particles(shift);
     for wall in sim.walls_mut() {
         wall.point += shift;
     }
     let bed_depth = surface - floor_z;
     settle(&mut sim, 0.05, 0.05, &mut observer)?;
 
-    mark_columns(&mut sim, spec.preset.marker_spacing_mm * 1e-3, r);
+    mark_columns(&mut sim, spec.preset.marker_spacing_mm * 1e-3, r)?;
 
     let mut layers = layer_report(&sim, &model, l * w, 4.0 * r, -bed_depth);
     for (report, c) in layers.iter_mut().zip(compaction) {
@@ -418,7 +416,7 @@ pub fn prepare_bed(
 
 /// Tags the marker columns in the plough layer: the particles within a radius `r` of a grid
 /// line every `spacing` in x and in y (the column at the entry wall left out).
-fn mark_columns(sim: &mut Simulation, spacing: f64, r: f64) {
+fn mark_columns(sim: &mut Simulation, spacing: f64, r: f64) -> Result<()> {
     for i in 0..sim.particles().len() {
         let p = sim.particles().position[i];
         let near = |c: f64| {
@@ -426,9 +424,11 @@ fn mark_columns(sim: &mut Simulation, spacing: f64, r: f64) {
             (c - m).abs() < r
         };
         if layer_of(sim.particles().tag[i]) == 0 && near(p.x) && near(p.y) && p.x > spacing * 0.5 {
-            sim.particles_mut().tag[i] |= MARKER_BIT;
+            let tag = sim.particles().tag[i] | MARKER_BIT;
+            sim.set_tag(i, tag)?;
         }
     }
+    Ok(())
 }
 
 /// The bed of `spec` made of `nx` × `ny` copies of `source` laid side by side in plan: every
@@ -508,7 +508,7 @@ pub fn tile_bed(
     )));
     settle(&mut sim, spec.preset.settle_max_s.max(0.05), 0.05, observer)?;
     let r = spec.radius();
-    mark_columns(&mut sim, spec.preset.marker_spacing_mm * 1e-3, r);
+    mark_columns(&mut sim, spec.preset.marker_spacing_mm * 1e-3, r)?;
     let mut layers = layer_report(
         &sim,
         &source.model,

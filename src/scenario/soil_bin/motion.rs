@@ -123,8 +123,8 @@ mod tests {
         {
             let x = Vec3::new(0.005 + 0.01 * k as f64, 0.0, 0.0);
             let i = sim.add_particle(x, r, 0, 0).unwrap();
-            sim.particles_mut().velocity[i] = Vec3::new(v, 0.0, 0.0);
-            sim.particles_mut().omega[i] = Vec3::new(0.0, w, 0.0);
+            sim.set_velocity(i, Vec3::new(v, 0.0, 0.0)).unwrap();
+            sim.set_spin(i, Vec3::new(0.0, w, 0.0)).unwrap();
         }
         let m = MotionProfile::of(&sim, 20.0);
         assert_eq!(m.particles, 4);

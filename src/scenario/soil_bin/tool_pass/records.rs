@@ -3,8 +3,9 @@
 
 use super::*;
 
-/// One force record: the mean over a save interval.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+/// One force record: the mean over a save interval. Read back from JSON by its field names
+/// and from a pass checkpoint by its format (`ForceSampleV6`).
+#[derive(Debug, Clone, Copy, Serialize)]
 pub struct ForceSample {
     /// End of the interval, s.
     pub t_s: f64,
@@ -18,6 +19,57 @@ pub struct ForceSample {
     /// without parts (an STL design, a plate).
     #[serde(default)]
     pub part_force_n: Option<[[f64; 3]; 3]>,
+}
+
+/// [`ForceSample`] as read now: its own fields, by name in JSON (others ignored) or in order
+/// in a checkpoint of the newest format.
+#[derive(Deserialize)]
+#[serde(rename = "ForceSample")]
+struct ForceSampleV7 {
+    t_s: f64,
+    force_n: [f64; 3],
+    torque_nm: [f64; 3],
+    tool_x_m: f64,
+    #[serde(default)]
+    part_force_n: Option<[[f64; 3]; 3]>,
+}
+
+/// A force record in a pass checkpoint of formats 5 and 6: with the awake fraction of the
+/// sleeping particles (read and dropped), so that a pass cut off by an older build resumes.
+#[derive(Deserialize)]
+#[serde(rename = "ForceSample")]
+struct ForceSampleV6 {
+    t_s: f64,
+    force_n: [f64; 3],
+    torque_nm: [f64; 3],
+    tool_x_m: f64,
+    _awake_fraction: f64,
+    part_force_n: Option<[[f64; 3]; 3]>,
+}
+
+impl<'de> Deserialize<'de> for ForceSample {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        // Outside a checkpoint `reading_version` is the newest format.
+        let r = if checkpoint::reading_version() <= 6 {
+            let r = ForceSampleV6::deserialize(d)?;
+            ForceSampleV7 {
+                t_s: r.t_s,
+                force_n: r.force_n,
+                torque_nm: r.torque_nm,
+                tool_x_m: r.tool_x_m,
+                part_force_n: r.part_force_n,
+            }
+        } else {
+            ForceSampleV7::deserialize(d)?
+        };
+        Ok(ForceSample {
+            t_s: r.t_s,
+            force_n: r.force_n,
+            torque_nm: r.torque_nm,
+            tool_x_m: r.tool_x_m,
+            part_force_n: r.part_force_n,
+        })
+    }
 }
 
 /// The steady-window force on one part of the tool.

@@ -120,3 +120,52 @@ fn a_pass_run_until_steady_stops_only_when_steady_with_a_small_enough_error() {
     );
     assert!((stats.window.mean_n - stats.steadiness.mean_n).abs() < 1e-9);
 }
+
+#[test]
+fn records_of_a_pass_checkpoint_written_before_format_7_read_back() {
+    // Formats 5 and 6 stored each record with the awake fraction of sleeping particles.
+    #[derive(Serialize)]
+    struct Old {
+        t_s: f64,
+        force_n: [f64; 3],
+        torque_nm: [f64; 3],
+        tool_x_m: f64,
+        awake_fraction: f64,
+        part_force_n: Option<[[f64; 3]; 3]>,
+    }
+    let new = records(3);
+    let old: Vec<Old> = new
+        .iter()
+        .map(|r| Old {
+            t_s: r.t_s,
+            force_n: r.force_n,
+            torque_nm: r.torque_nm,
+            tool_x_m: r.tool_x_m,
+            awake_fraction: 1.0,
+            part_force_n: Some([[1.0, 2.0, 3.0]; 3]),
+        })
+        .collect();
+    let dir = std::env::temp_dir().join(format!("subsoil-records-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (v6, v7) = (dir.join("v6.state"), dir.join("v7.state"));
+    checkpoint::save_state_as(&old, &v6, 6).unwrap();
+    checkpoint::save_state(&new, &v7).unwrap();
+    let back6: Vec<ForceSample> = checkpoint::load_state(&v6).unwrap();
+    let back7: Vec<ForceSample> = checkpoint::load_state(&v7).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    for ((a, b), c) in new.iter().zip(&back6).zip(&back7) {
+        assert_eq!(
+            (a.t_s, a.force_n, a.tool_x_m),
+            (b.t_s, b.force_n, b.tool_x_m)
+        );
+        assert_eq!(b.part_force_n, Some([[1.0, 2.0, 3.0]; 3]));
+        assert_eq!(
+            (a.t_s, a.force_n, a.part_force_n),
+            (c.t_s, c.force_n, c.part_force_n)
+        );
+    }
+    // JSON by name, a field of the older records ignored.
+    let json = r#"{"t_s": 0.1, "force_n": [1, 2, 3], "torque_nm": [0, 0, 0], "tool_x_m": 0.2, "awake_fraction": 1.0}"#;
+    let r: ForceSample = serde_json::from_str(json).unwrap();
+    assert_eq!((r.t_s, r.tool_x_m, r.part_force_n), (0.1, 0.2, None));
+}
