@@ -462,7 +462,9 @@ fn advance(
 }
 
 /// Whether a window ending at the last record passes the steady rule with a standard error of
-/// at most `se_fraction` of its mean.
+/// at most `se_fraction` of its mean, and the records so far pass the rule as the pass's
+/// report will judge them (its windows end on the travel grid, not at the last record: a
+/// window that passes only with the last record must not stop a pass reported not steady).
 fn steady_enough(
     k: &Kinematics,
     rule: &SteadyRule,
@@ -473,8 +475,9 @@ fn steady_enough(
     if travel.len() < 4 || travel[travel.len() - 1] - travel[0] < rule.min_span_m {
         return Ok(false);
     }
-    let s = rule.assess_ending_at_last(&travel, &draft)?;
-    Ok(s.steady && s.se_n <= se_fraction * s.mean_n.abs())
+    let small = |s: &Steadiness| s.steady && s.se_n <= se_fraction * s.mean_n.abs();
+    Ok(small(&rule.assess_ending_at_last(&travel, &draft)?)
+        && small(&rule.assess(&travel, &draft)?))
 }
 
 /// One force record: the mean over `steps` steps of the tool's force, torque and part forces.

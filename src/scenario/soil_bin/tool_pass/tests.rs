@@ -169,3 +169,61 @@ fn records_of_a_pass_checkpoint_written_before_format_7_read_back() {
     let r: ForceSample = serde_json::from_str(json).unwrap();
     assert_eq!((r.t_s, r.tool_x_m, r.part_force_n), (0.1, 0.2, None));
 }
+
+#[test]
+fn a_pass_stops_until_steady_only_where_its_report_will_call_it_steady() {
+    // The 1200 x 1200 mm half bin's CSS pass at 5 km/h (results/convergence/): a window
+    // ending at its last record passed the rule at 0.469 s and stopped it, while the report's
+    // windows, which end on the travel grid, did not (ratio 1.03). The stop now asks both.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let spec = crate::scenario::soil_bin::spec::BinSpec::load(
+        &root.join("calibration/soil_bin_convergence.json"),
+        "standard-L1200-W1200-symmetry",
+    )
+    .unwrap();
+    let design = crate::design::load_design(&root.join("designs/css.json")).unwrap();
+    let (lo, hi) = crate::design::build_mesh(&design).unwrap().bounding_box();
+    let samples = crate::scenario::soil_bin::outputs::read_forces_csv(
+        &root.join("results/convergence/standard-L1200-W1200-symmetry/forces.csv"),
+    )
+    .unwrap();
+    let times = PassTimes {
+        start_tip_x_m: samples[0].tool_x_m - 5.0 / 3.6 * samples[0].t_s,
+        ..PassTimes::of(&spec.bed.preset, hi.x - lo.x, 5.0)
+    };
+    let k = Kinematics {
+        speed: 5.0 / 3.6,
+        start_shift: Vec3::zeros(),
+        length_x: hi.x - lo.x,
+        half_width: 0.5 * (hi.y - lo.y),
+        times,
+    };
+    let rule = SteadyRule::default();
+    let (mut ending_only, mut stops) = (0, 0);
+    for n in 4..=samples.len() {
+        let records = &samples[..n];
+        let (travel, draft) = kinematic_records(&k.times, records);
+        if travel.len() < 4 || travel[travel.len() - 1] - travel[0] < rule.min_span_m {
+            continue;
+        }
+        let s = rule.assess_ending_at_last(&travel, &draft).unwrap();
+        ending_only += usize::from(s.steady && s.se_n <= 0.02 * s.mean_n.abs());
+        if steady_enough(&k, &rule, 0.02, records).unwrap() {
+            stops += 1;
+            let report = draft_statistics(&k.times, records).unwrap();
+            assert!(
+                report.steadiness.steady,
+                "stopped at record {n}, reported not steady"
+            );
+        }
+    }
+    // The old stop fired on these records; the report never calls them steady, nor may the stop.
+    assert!(ending_only > 0);
+    assert!(
+        !draft_statistics(&k.times, &samples)
+            .unwrap()
+            .steadiness
+            .steady
+    );
+    assert_eq!(stops, 0);
+}
