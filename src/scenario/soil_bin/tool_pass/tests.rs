@@ -172,7 +172,7 @@ fn records_of_a_pass_checkpoint_written_before_format_7_read_back() {
 
 #[test]
 fn a_pass_stops_until_steady_only_where_its_report_will_call_it_steady() {
-    // The 1200 x 1200 mm half bin's CSS pass at 5 km/h (results/convergence/): a window
+    // The 1200 x 1200 mm half bin's CSS pass at 5 km/h (its records kept in tests/data): a window
     // ending at its last record passed the rule at 0.469 s and stopped it, while the report's
     // windows, which end on the travel grid, did not (ratio 1.03). The stop now asks both.
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -184,7 +184,7 @@ fn a_pass_stops_until_steady_only_where_its_report_will_call_it_steady() {
     let design = crate::design::load_design(&root.join("designs/css.json")).unwrap();
     let (lo, hi) = crate::design::build_mesh(&design).unwrap().bounding_box();
     let samples = crate::scenario::soil_bin::outputs::read_forces_csv(
-        &root.join("results/convergence/standard-L1200-W1200-symmetry/forces.csv"),
+        &root.join("tests/data/w1200-symmetry-stopped-early.forces.csv"),
     )
     .unwrap();
     let times = PassTimes {
