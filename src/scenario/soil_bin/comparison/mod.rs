@@ -247,7 +247,9 @@ pub fn write_comparison(
 ) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let plan = Plan::of(cases);
-    let (table, any_conservative) = write_table(dir, &plan)?;
+    let rows = table_rows(&plan);
+    write_csv(&dir.join("comparison.csv"), &rows)?;
+    let (table, any_conservative) = markdown_table(&rows);
     let md = report(
         dir,
         preset,
@@ -325,18 +327,86 @@ impl<'a> Plan<'a> {
     }
 }
 
-/// `comparison.csv`, and the Markdown table of the same rows (with whether any cell's SE is
-/// the conservative fallback).
-fn write_table(dir: &Path, plan: &Plan) -> Result<(String, bool)> {
-    let (designs, speeds, cells, rankings) =
-        (&plan.designs, &plan.speeds, &plan.cells, &plan.rankings);
-    let reference = plan.reference;
-    let path = dir.join("comparison.csv");
+/// One row of the comparison table: a design at a speed, its statistics computed once for the
+/// CSV and the Markdown table.
+struct TableRow<'a> {
+    design: &'a str,
+    speed: f64,
+    cell: &'a Cell<'a>,
+    draft: f64,
+    /// Pooled SE and its degrees of freedom.
+    se: Option<(f64, f64)>,
+    sd: f64,
+    change: Option<Change>,
+    draft_letters: String,
+    /// [`METRICS`] in order: the cell's mean and its letters.
+    metrics: Vec<(f64, String)>,
+}
+
+impl TableRow<'_> {
+    /// The change against CSS as a percentage of CSS's draft.
+    fn pct(&self, v: f64) -> Option<f64> {
+        self.change.as_ref().map(|c| 100.0 * v / c.reference)
+    }
+
+    fn interval(&self) -> Option<(f64, f64, f64)> {
+        self.change.as_ref().and_then(|c| c.interval)
+    }
+}
+
+/// The table's rows, designs in order, each design's speeds in order.
+fn table_rows<'a>(plan: &'a Plan<'a>) -> Vec<TableRow<'a>> {
+    let mut rows = Vec::new();
+    for (d, design) in plan.designs.iter().enumerate() {
+        for (s, &speed) in plan.speeds.iter().enumerate() {
+            let Some(cell) = &plan.cells[s][d] else {
+                continue;
+            };
+            let ranking = &plan.rankings[s];
+            let slot = ranking.slot(d);
+            let metrics = METRICS
+                .iter()
+                .zip(&ranking.metrics)
+                .map(|((_, _, f), p)| {
+                    let letters = match (p, slot) {
+                        (Some(p), Some(k)) => p.letters[k].clone(),
+                        _ => String::new(),
+                    };
+                    (cell.mean(f), letters)
+                })
+                .collect();
+            rows.push(TableRow {
+                design,
+                speed,
+                cell,
+                draft: cell.mean(|c| c.draft_n),
+                se: cell.pooled_draft_se(&plan.cells[s]),
+                sd: cell.mean(|c| c.draft_sd_n),
+                change: change(ranking, &plan.cells[s], d, plan.reference),
+                draft_letters: SpeedRanking::letters(&ranking.draft, slot),
+                metrics,
+            });
+        }
+    }
+    rows
+}
+
+/// A metric's value as the tables write it: areas in whole mm², ratios to `decimals`.
+fn metric_value(name: &str, v: f64, decimals: usize) -> String {
+    if name.starts_with('A') {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.decimals$}")
+    }
+}
+
+/// `comparison.csv`: one line per row.
+fn write_csv(path: &Path, rows: &[TableRow]) -> Result<()> {
     let err = |e: csv::Error| Error::Input {
         file: path.display().to_string(),
         message: e.to_string(),
     };
-    let mut w = csv::Writer::from_path(&path).map_err(err)?;
+    let mut w = csv::Writer::from_path(path).map_err(err)?;
     let mut header: Vec<String> = [
         "design",
         "speed_kmh",
@@ -365,7 +435,48 @@ fn write_table(dir: &Path, plan: &Plan) -> Result<(String, bool)> {
     header.extend(METRICS.iter().map(|(_, col, _)| format!("{col}_letters")));
     header.extend(["steady_passes".to_string(), "steady_from_mm".to_string()]);
     w.write_record(&header).map_err(err)?;
+    for r in rows {
+        let interval = r.interval();
+        let mut line = vec![
+            r.design.to_string(),
+            format!("{}", r.speed),
+            r.cell.r().to_string(),
+            format!("{:.2}", r.draft),
+            csv_number(r.se.map(|s| s.0), 2),
+            csv_number(r.se.map(|s| s.1), 0),
+            if r.cell.r() == 1 {
+                r.cell.passes[0]
+                    .draft_se_conservative
+                    .map_or(String::new(), |b| b.to_string())
+            } else {
+                String::new()
+            },
+            format!("{:.2}", r.sd),
+            csv_number(r.change.as_ref().map(|c| c.difference), 2),
+            csv_number(interval.map(|i| i.0), 2),
+            csv_number(interval.map(|i| i.1), 2),
+            csv_number(r.change.as_ref().and_then(|c| r.pct(c.difference)), 2),
+            csv_number(interval.and_then(|i| r.pct(i.0)), 2),
+            csv_number(interval.and_then(|i| r.pct(i.1)), 2),
+            csv_number(interval.map(|i| i.2), 4),
+            r.draft_letters.clone(),
+        ];
+        line.extend(
+            r.metrics
+                .iter()
+                .zip(METRICS.iter())
+                .map(|((v, _), (name, _, _))| metric_value(name, *v, 4)),
+        );
+        line.extend(r.metrics.iter().map(|(_, l)| l.clone()));
+        line.push(r.cell.steady_passes().to_string());
+        line.push(csv_number(r.cell.steady_from_mm(), 0));
+        w.write_record(&line).map_err(err)?;
+    }
+    w.flush().map_err(|e| Error::io(path, e))
+}
 
+/// The Markdown table of the rows, and whether any cell's SE is the conservative fallback.
+fn markdown_table(rows: &[TableRow]) -> (String, bool) {
     let mut table = String::new();
     let metric_header: String = METRICS
         .iter()
@@ -380,128 +491,69 @@ fn write_table(dir: &Path, plan: &Plan) -> Result<(String, bool)> {
     );
     let _ = writeln!(table, "|---|---|---|---|---|---|{}", "---|".repeat(5));
     let mut any_conservative = false;
-    for (d, design) in designs.iter().enumerate() {
-        for (s, &speed) in speeds.iter().enumerate() {
-            let Some(cell) = &cells[s][d] else { continue };
-            let ranking = &rankings[s];
-            let slot = ranking.slot(d);
-            let draft = cell.mean(|c| c.draft_n);
-            let se = cell.pooled_draft_se(&cells[s]);
-            let sd = cell.mean(|c| c.draft_sd_n);
-            let ch = change(ranking, &cells[s], d, reference);
-            let pct = |v: f64| ch.as_ref().map(|c| 100.0 * v / c.reference);
-            let interval = ch.as_ref().and_then(|c| c.interval);
-            let draft_letters = SpeedRanking::letters(&ranking.draft, slot);
-            let metric_letters: Vec<String> = ranking
-                .metrics
-                .iter()
-                .map(|p| match (p, slot) {
-                    (Some(p), Some(k)) => p.letters[k].clone(),
-                    _ => String::new(),
-                })
-                .collect();
-            let values: Vec<f64> = METRICS.iter().map(|(_, _, f)| cell.mean(f)).collect();
-            let mut row = vec![
-                design.clone(),
-                format!("{speed}"),
-                cell.r().to_string(),
-                format!("{draft:.2}"),
-                csv_number(se.map(|s| s.0), 2),
-                csv_number(se.map(|s| s.1), 0),
-                if cell.r() == 1 {
-                    cell.passes[0]
-                        .draft_se_conservative
-                        .map_or(String::new(), |b| b.to_string())
-                } else {
-                    String::new()
-                },
-                format!("{sd:.2}"),
-                csv_number(ch.as_ref().map(|c| c.difference), 2),
-                csv_number(interval.map(|i| i.0), 2),
-                csv_number(interval.map(|i| i.1), 2),
-                csv_number(ch.as_ref().and_then(|c| pct(c.difference)), 2),
-                csv_number(interval.and_then(|i| pct(i.0)), 2),
-                csv_number(interval.and_then(|i| pct(i.1)), 2),
-                csv_number(interval.map(|i| i.2), 4),
-                draft_letters.clone(),
-            ];
-            row.extend(values.iter().zip(METRICS.iter()).map(|(v, (name, _, _))| {
-                if name.starts_with('A') {
-                    format!("{v:.0}")
-                } else {
-                    format!("{v:.4}")
-                }
-            }));
-            row.extend(metric_letters.iter().cloned());
-            row.push(cell.steady_passes().to_string());
-            row.push(csv_number(cell.steady_from_mm(), 0));
-            w.write_record(&row).map_err(err)?;
-
-            let conservative = cell.conservative();
-            any_conservative |= conservative;
-            let unsteady = if cell.steady_passes() < cell.r() {
-                " ‡"
-            } else {
-                ""
-            };
-            let draft_md = match se {
-                Some((se, _)) => format!(
-                    "{draft:.1} ± {se:.1}{}{unsteady}",
-                    if conservative { " †" } else { "" }
-                ),
-                None => format!("{draft:.1} ± —{unsteady}"),
-            };
-            let change_md = match &ch {
-                None => "—".to_string(),
-                Some(c) => {
-                    let mut t = format!(
-                        "{} N, {} %",
-                        signed(c.difference, 0),
-                        signed(100.0 * c.difference / c.reference, 1)
+    for r in rows {
+        let conservative = r.cell.conservative();
+        any_conservative |= conservative;
+        let unsteady = if r.cell.steady_passes() < r.cell.r() {
+            " ‡"
+        } else {
+            ""
+        };
+        let draft_md = match r.se {
+            Some((se, _)) => format!(
+                "{:.1} ± {se:.1}{}{unsteady}",
+                r.draft,
+                if conservative { " †" } else { "" }
+            ),
+            None => format!("{:.1} ± —{unsteady}", r.draft),
+        };
+        let change_md = match &r.change {
+            None => "—".to_string(),
+            Some(c) => {
+                let mut t = format!(
+                    "{} N, {} %",
+                    signed(c.difference, 0),
+                    signed(100.0 * c.difference / c.reference, 1)
+                );
+                if let Some((lo, hi, p)) = c.interval {
+                    let _ = write!(
+                        t,
+                        " [{}, {}], p {}",
+                        signed(100.0 * lo / c.reference, 1),
+                        signed(100.0 * hi / c.reference, 1),
+                        p_value(p)
                     );
-                    if let Some((lo, hi, p)) = c.interval {
-                        let _ = write!(
-                            t,
-                            " [{}, {}], p {}",
-                            signed(100.0 * lo / c.reference, 1),
-                            signed(100.0 * hi / c.reference, 1),
-                            p_value(p)
-                        );
-                    }
-                    t
                 }
-            };
-            let letters_md = if draft_letters.is_empty() {
-                "—".to_string()
-            } else {
-                draft_letters
-            };
-            let metrics_md: String = values
-                .iter()
-                .zip(METRICS.iter())
-                .zip(&metric_letters)
-                .map(|((v, (name, _, _)), l)| {
-                    let v = if name.starts_with('A') {
-                        format!("{v:.0}")
-                    } else {
-                        format!("{v:.3}")
-                    };
-                    if l.is_empty() {
-                        format!(" {v} |")
-                    } else {
-                        format!(" {v} {l} |")
-                    }
-                })
-                .collect();
-            let _ = writeln!(
-                table,
-                "| {design} | {speed} | {} | {draft_md} | {change_md} | {letters_md} |{metrics_md}",
-                cell.r()
-            );
-        }
+                t
+            }
+        };
+        let letters_md = if r.draft_letters.is_empty() {
+            "—"
+        } else {
+            &r.draft_letters
+        };
+        let metrics_md: String = r
+            .metrics
+            .iter()
+            .zip(METRICS.iter())
+            .map(|((v, l), (name, _, _))| {
+                let v = metric_value(name, *v, 3);
+                if l.is_empty() {
+                    format!(" {v} |")
+                } else {
+                    format!(" {v} {l} |")
+                }
+            })
+            .collect();
+        let _ = writeln!(
+            table,
+            "| {} | {} | {} | {draft_md} | {change_md} | {letters_md} |{metrics_md}",
+            r.design,
+            r.speed,
+            r.cell.r()
+        );
     }
-    w.flush().map_err(|e| Error::io(&path, e))?;
-    Ok((table, any_conservative))
+    (table, any_conservative)
 }
 
 /// `comparison.md`: the header, the table, the ANOVA and every section; writes the paired
