@@ -178,7 +178,7 @@ pub fn fill(
             layer: *layer,
             seed: *seed,
             scenario: scenario_case,
-            cache_dir: std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf()),
+            cache_dir: crate::experiment::absolute(dir),
             key_text: key.canonical()?,
         };
         keys.insert(id.clone(), key);

@@ -4,6 +4,11 @@ use crate::dem::material::MaterialSet;
 use crate::dem::mesh::Vec3;
 use crate::error::{Error, Result};
 
+/// Mass of a sphere of `radius`, m, and `density`, kg/m³.
+pub(crate) fn sphere_mass(density: f64, radius: f64) -> f64 {
+    density * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3)
+}
+
 /// Every sphere in the simulation. Index order may change between neighbour-list builds;
 /// `id` is permanent. Read through the accessors; only the simulation writes (its typed
 /// edits keep mass, materials and what depends on them consistent).
@@ -130,7 +135,7 @@ impl Particles {
             return Err(Error::field("particle", "position", "must be finite"));
         }
         let density = materials.material(material).density;
-        let mass = density * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3);
+        let mass = sphere_mass(density, radius);
         self.position.push(position);
         self.velocity.push(Vec3::zeros());
         self.omega.push(Vec3::zeros());

@@ -50,6 +50,12 @@ pub struct PendingCase {
     pub path: PathBuf,
 }
 
+/// `p` made absolute (a case file is read by a task that may start elsewhere); as given when
+/// that fails.
+pub fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
 /// Writes `value` as pretty JSON to `path` through a temporary file and a rename, so a reader
 /// on a shared filesystem sees the old file or the whole new one, never a part.
 pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {

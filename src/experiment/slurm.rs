@@ -7,7 +7,7 @@
 //! are still unfinished; a case is retried until it has been submitted `max_attempts` times,
 //! then reported with its last log. One driver per work directory at a time.
 
-use super::{PendingCase, write_json_atomic};
+use super::{PendingCase, absolute, write_json_atomic};
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
@@ -417,10 +417,6 @@ fn find_on_path(cmd: &str) -> Option<PathBuf> {
     std::env::split_paths(&std::env::var_os("PATH")?)
         .map(|d| d.join(cmd))
         .find(|p| p.is_file())
-}
-
-fn absolute(p: &Path) -> PathBuf {
-    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
 /// `s` in single quotes for sh.

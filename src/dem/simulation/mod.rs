@@ -527,9 +527,8 @@ impl Simulation {
         }
         let r = self.particles.radius[i];
         self.particles.material[i] = material as u16;
-        self.particles.mass[i] = self.materials.material(material).density * 4.0 / 3.0
-            * std::f64::consts::PI
-            * r.powi(3);
+        self.particles.mass[i] =
+            crate::dem::particles::sphere_mass(self.materials.material(material).density, r);
         self.particles_edited();
         Ok(())
     }

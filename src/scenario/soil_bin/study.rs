@@ -19,7 +19,7 @@ use super::spec::{BinSpec, PassSettings};
 use super::tool_pass::{ForceSample, PassEvent, TillResult, pass_identity, run_tool_pass};
 use crate::design::{Design, build_mesh, build_tool, features, load_design};
 use crate::error::{Error, Result};
-use crate::experiment::{Lookup, ResultCache, SlurmExecutor};
+use crate::experiment::{Lookup, ResultCache, SlurmExecutor, absolute};
 use crate::observe::{Event, Observer};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -224,10 +224,6 @@ impl BedSource {
             beds: absolute(&self.beds),
         }
     }
-}
-
-fn absolute(p: &Path) -> PathBuf {
-    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
 /// The `format` of a tool pass's case file.

@@ -5,6 +5,7 @@
 use super::evaluate::{Case, Evaluator};
 use super::{DesignSearch, SearchEvent, SearchObserver, SearchPaths};
 use crate::error::{Error, Result};
+use crate::experiment::absolute;
 use crate::experiment::{ResultCache, SlurmExecutor};
 use crate::scenario::soil_bin::bed::prepared_bed;
 use crate::scenario::soil_bin::spec::BinSpec;
@@ -42,10 +43,6 @@ struct SearchCase {
     label: String,
 }
 
-fn abs(p: &Path) -> PathBuf {
-    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
-}
-
 /// Gets the evaluations of `cases` not yet in the result cache of passes done as one Slurm array.
 pub(super) fn fill(
     slurm: &SlurmExecutor,
@@ -70,12 +67,12 @@ pub(super) fn fill(
         };
         let file = SearchCase {
             format: SEARCH_CASE_FORMAT.into(),
-            search_file: abs(Path::new(&search.source)),
+            search_file: absolute(Path::new(&search.source)),
             preset: search.file.preset.clone(),
-            soil: search.file.soil.as_deref().map(abs),
-            beds: abs(&paths.beds),
-            out: abs(&paths.out),
-            passes: paths.passes.as_deref().map(abs),
+            soil: search.file.soil.as_deref().map(absolute),
+            beds: absolute(&paths.beds),
+            out: absolute(&paths.out),
+            passes: paths.passes.as_deref().map(absolute),
             point,
             label: case.label.clone(),
         };
