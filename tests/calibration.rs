@@ -10,9 +10,9 @@ use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use subsoil::calibration::cache::RunCache;
 use subsoil::calibration::pipeline::{AngleOfRepose, CalibrationReport, calibrate};
-use subsoil::calibration::regression::Term;
 use subsoil::calibration::report::write_report;
 use subsoil::calibration::spec::{CalibrationSetup, CalibrationSpec};
+use subsoil::response_surface::regression::Term;
 use subsoil::soil::SoilModel;
 use subsoil::{Error, Result};
 

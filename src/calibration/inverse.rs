@@ -20,9 +20,9 @@
 //! With one factor the model is a quadratic in u, whose roots are computed in closed form and the
 //! root nearest the reference is taken.
 
-use crate::calibration::box_minimise::{Bounds, minimise_in_box};
-use crate::calibration::regression::Fit;
 use crate::error::{Error, Result};
+use crate::response_surface::box_minimise::{Bounds, minimise_in_box};
+use crate::response_surface::regression::Fit;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -373,8 +373,8 @@ fn polish(model: &Coded, target: f64, u: &mut [f64], tolerance: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibration::doe::box_behnken;
-    use crate::calibration::regression::{Term, fit, quadratic_terms};
+    use crate::response_surface::doe::box_behnken;
+    use crate::response_surface::regression::{Term, fit, quadratic_terms};
 
     fn fitted(f: impl Fn(&[f64]) -> f64) -> Fit {
         let d = box_behnken(3, 3).unwrap();

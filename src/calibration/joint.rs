@@ -11,13 +11,13 @@
 //! A near-singular J (the responses move together) shows as wide intervals and a correlation
 //! near ±1: the report says the factors are then not identified.
 
-use crate::calibration::box_minimise::{Bounds, minimise_in_box};
 use crate::calibration::cache::{RunCache, RunKey};
 use crate::calibration::pipeline::AngleOfRepose;
-use crate::calibration::regression::{Fit, fit, quadratic_terms};
 use crate::calibration::spec::Response;
 use crate::error::{Error, Result};
 use crate::observe::Observer;
+use crate::response_surface::box_minimise::{Bounds, minimise_in_box};
+use crate::response_surface::regression::{Fit, fit, quadratic_terms};
 use crate::soil::{SoilModel, SoilParameter};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

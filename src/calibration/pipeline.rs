@@ -6,18 +6,18 @@
 //! Every run is looked up in, and written to, a [`RunCache`]; the runs of one design go in
 //! parallel (rayon). A run that fails is recorded with its error and left out of the fit.
 
-use crate::calibration::anova::{Anova, DroppedTerm, anova, drop_insignificant};
-use crate::calibration::box_minimise::Bounds;
 use crate::calibration::cache::{RunCache, RunKey};
-use crate::calibration::doe::{
-    Factor, box_behnken, central_composite, plackett_burman, randomised_order, run_to_coded,
-    run_to_real, steepest_ascent_path, steepest_ascent_step,
-};
 use crate::calibration::inverse::{InverseOutcome, Reference, solve_inverse};
-use crate::calibration::regression::{Fit, Term, fit, linear_terms, quadratic_terms};
 use crate::calibration::spec::{CalibrationSetup, DesignSpec, FactorSpec};
 use crate::error::{Error, Result};
 use crate::observe::Observer;
+use crate::response_surface::anova::{Anova, DroppedTerm, anova, drop_insignificant};
+use crate::response_surface::box_minimise::Bounds;
+use crate::response_surface::doe::{
+    Factor, box_behnken, central_composite, plackett_burman, randomised_order, run_to_coded,
+    run_to_real, steepest_ascent_path, steepest_ascent_step,
+};
+use crate::response_surface::regression::{Fit, Term, fit, linear_terms, quadratic_terms};
 use crate::soil::{SoilModel, SoilParameter};
 use rayon::prelude::*;
 use serde::Serialize;

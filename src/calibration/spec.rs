@@ -6,8 +6,8 @@
 //! its soil model (layer found, fixed parameters and the particle-radius override applied), which
 //! is what [`crate::calibration::pipeline::calibrate`] runs.
 
-use crate::calibration::doe::{BOX_BEHNKEN_DEFAULT_CENTER_POINTS, CcdAlpha, Factor};
 use crate::error::{Error, Result};
+use crate::response_surface::doe::{BOX_BEHNKEN_DEFAULT_CENTER_POINTS, CcdAlpha, Factor};
 use crate::soil::{SoilModel, SoilParameter};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

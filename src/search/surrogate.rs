@@ -30,10 +30,10 @@
 //! the same trajectory without re-evaluating any of its points — provided the objective returns
 //! the same value for the same parameters (as a DEM run on a fixed bed and seed does).
 
-use crate::calibration::box_minimise::{Bounds, minimise_in_box};
-use crate::calibration::doe::{box_behnken, latin_hypercube};
-use crate::calibration::regression::{Fit, fit, quadratic_terms};
 use crate::error::{Error, Result};
+use crate::response_surface::box_minimise::{Bounds, minimise_in_box};
+use crate::response_surface::doe::{box_behnken, latin_hypercube};
+use crate::response_surface::regression::{Fit, fit, quadratic_terms};
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet};
 

@@ -1,10 +1,10 @@
 //! The search's files: `evaluations.csv`, `convergence.png`, `surface.png`, `summary.json`.
 
 use super::{DesignSearch, EvaluatedDesign, SearchOutcome};
-use crate::calibration::box_minimise::Bounds;
-use crate::calibration::regression::{Fit, fit, quadratic_terms};
 use crate::error::{Error, Result};
 use crate::io::plot::{Series, heatmap, scatter_xy};
+use crate::response_surface::box_minimise::Bounds;
+use crate::response_surface::regression::{Fit, fit, quadratic_terms};
 use std::path::Path;
 
 /// Grid cells per axis of the surface plot.

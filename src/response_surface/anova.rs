@@ -2,8 +2,8 @@
 //! lack of fit against pure error, R², adjusted and predicted R², CV %; and backward
 //! elimination of insignificant terms that keeps the model hierarchical.
 
-use crate::calibration::regression::{Fit, Term, fit};
 use crate::error::{Error, Result};
+use crate::response_surface::regression::{Fit, Term, fit};
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{ContinuousCDF, FisherSnedecor, StudentsT};
 
@@ -346,8 +346,8 @@ pub fn drop_insignificant(start: &Fit, alpha: f64) -> Result<Reduction> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibration::doe::box_behnken;
-    use crate::calibration::regression::{linear_terms, quadratic_terms};
+    use crate::response_surface::doe::box_behnken;
+    use crate::response_surface::regression::{linear_terms, quadratic_terms};
 
     fn rel(a: f64, b: f64) -> f64 {
         ((a - b) / b).abs()

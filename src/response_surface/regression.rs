@@ -325,7 +325,7 @@ impl Fit {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibration::doe::box_behnken;
+    use crate::response_surface::doe::box_behnken;
 
     fn known_quadratic(x: &[f64]) -> f64 {
         30.0 + 2.5 * x[0] - 1.25 * x[1] + 0.75 * x[2] + 0.5 * x[0] * x[1] - 0.3 * x[0] * x[2]
