@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Positive controls (issue 36 §5, docs/validation.md): CSS at 5 km/h with its working depth
+# Positive controls (docs/validation.md#positive-controls): CSS at 5 km/h with its working depth
 # (250/300/350/400 mm), tine width (120/160/200 mm) and lift angle (17/23/29°) varied one at a
-# time, all on one bed of the preset, paired record by record. Each pass checkpoints and is
+# time, all on one bed of the preset; `subsoil controls` then pairs the levels record by record
+# and judges each factor. Each pass checkpoints and is
 # reused once finished (the result cache of passes), so the script resumes where it stopped.
 # Usage: scripts/validation/positive_controls.sh [bin-file preset]
 #        (default: calibration/soil_bin.json standard)
@@ -13,3 +14,4 @@ preset=${2:-standard}
 designs=$(ls designs/css.json designs/controls/css-*.json | paste -sd, -)
 "$bin" compare --bin "$file" --preset "$preset" --speeds-kmh 5 --designs "$designs" \
   --out "results/validation/controls/$preset"
+"$bin" controls --plan designs/controls/plan.json --results "results/validation/controls/$preset"

@@ -4,6 +4,7 @@
 mod bed;
 mod bench;
 mod calibrate;
+mod controls;
 mod design;
 mod draft_model;
 mod executor;
@@ -37,6 +38,8 @@ enum Command {
     Compare(till::CompareArgs),
     /// Judge finished passes by the steady rule: a table and a plot of the draft along travel.
     Steady(steady::SteadyArgs),
+    /// Positive controls: does a finished comparison rank depth, tine width and lift angle the known way?
+    Controls(controls::ControlsArgs),
     /// Virtual angle-of-repose test of one layer by metered pour (funnel or lifted cylinder): outcome, silhouette angle, PNG, VTK.
     Repose(repose::ReposeArgs),
     /// Virtual direct-shear box of one soil layer: Mohr–Coulomb c and φ (curves, plots, result.json).
@@ -78,6 +81,7 @@ pub fn main() -> anyhow::Result<()> {
         Command::Till(a) => till::run(a),
         Command::Compare(a) => till::compare(a),
         Command::Steady(a) => steady::run(a),
+        Command::Controls(a) => controls::run(a),
         Command::Design(c) => design::run(c),
         Command::DraftModel(a) => draft_model::run(a),
         Command::Inspect(a) => inspect::run(a),

@@ -3,6 +3,7 @@
 
 pub mod bed;
 pub mod comparison;
+pub mod controls;
 pub mod cross_section;
 pub mod disturbance;
 pub mod motion;

@@ -10,7 +10,7 @@
 //! difference holds on other beds needs replicate beds (the bed × design interaction).
 
 use super::tool_pass::{ForceSample, TillResult};
-use crate::stats::batch_means;
+use crate::stats::{MeanSe, batch_means};
 use statrs::distribution::{ContinuousCDF, StudentsT};
 
 /// Fewest common records a paired difference is formed from.
@@ -78,33 +78,20 @@ pub fn paired_differences(
         let (Some(own), Some(base)) = (series.get(i), series.get(r)) else {
             continue;
         };
-        let lo = c.window_s[0].max(cases[r].window_s[0]);
-        let hi = c.window_s[1].min(cases[r].window_s[1]);
-        let pairs: Vec<(f64, f64)> = own
-            .iter()
-            .zip(base)
-            .take_while(|(a, b)| (a.t_s - b.t_s).abs() < SAME_TIME_S)
-            .filter(|(a, _)| a.t_s >= lo - SAME_TIME_S && a.t_s <= hi + SAME_TIME_S)
-            .map(|(a, b)| (draft(a), draft(b)))
-            .collect();
-        if pairs.len() < MIN_PAIRED_SAMPLES {
-            continue;
-        }
-        let diff: Vec<f64> = pairs.iter().map(|(a, b)| a - b).collect();
-        let Ok(m) = batch_means(&diff) else {
+        let Some(d) = difference(own, base, c.window_s, cases[r].window_s) else {
             continue;
         };
         out.push(PairedDifference {
             design: c.design.clone(),
             speed_kmh: c.speed_kmh,
             seed: c.seed,
-            samples: pairs.len(),
-            window_s: [lo, hi],
-            reference_n: pairs.iter().map(|(_, b)| b).sum::<f64>() / pairs.len() as f64,
-            mean_n: m.mean,
-            se_n: m.se,
-            df: m.df,
-            conservative: m.conservative,
+            samples: d.samples,
+            window_s: d.window_s,
+            reference_n: d.reference_n,
+            mean_n: d.mean.mean,
+            se_n: d.mean.se,
+            df: d.mean.df,
+            conservative: d.mean.conservative,
             comparisons: 0,
             interval_n: [f64::NAN; 2],
             p: f64::NAN,
@@ -124,9 +111,54 @@ pub fn paired_differences(
     out
 }
 
+/// `own` − `base` record by record over the intersection of their windows (s): the two passes'
+/// records must be taken at the same times (one bed, step and save interval).
+#[derive(Debug, Clone, Copy)]
+pub struct Difference {
+    /// Common records.
+    pub samples: usize,
+    /// The common window, s.
+    pub window_s: [f64; 2],
+    /// `base`'s mean draft over the common records, N.
+    pub reference_n: f64,
+    /// The mean of the difference series and its batch-means standard error, N.
+    pub mean: MeanSe,
+}
+
+/// The draft difference `own` − `base` over the common window of `own_window_s` and
+/// `base_window_s`; `None` where the records do not line up or share fewer than
+/// [`MIN_PAIRED_SAMPLES`].
+pub fn difference(
+    own: &[ForceSample],
+    base: &[ForceSample],
+    own_window_s: [f64; 2],
+    base_window_s: [f64; 2],
+) -> Option<Difference> {
+    let lo = own_window_s[0].max(base_window_s[0]);
+    let hi = own_window_s[1].min(base_window_s[1]);
+    let pairs: Vec<(f64, f64)> = own
+        .iter()
+        .zip(base)
+        .take_while(|(a, b)| (a.t_s - b.t_s).abs() < SAME_TIME_S)
+        .filter(|(a, _)| a.t_s >= lo - SAME_TIME_S && a.t_s <= hi + SAME_TIME_S)
+        .map(|(a, b)| (draft(a), draft(b)))
+        .collect();
+    if pairs.len() < MIN_PAIRED_SAMPLES {
+        return None;
+    }
+    let diff: Vec<f64> = pairs.iter().map(|(a, b)| a - b).collect();
+    let mean = batch_means(&diff).ok()?;
+    Some(Difference {
+        samples: pairs.len(),
+        window_s: [lo, hi],
+        reference_n: pairs.iter().map(|(_, b)| b).sum::<f64>() / pairs.len() as f64,
+        mean,
+    })
+}
+
 /// The t interval of `mean` ± its `se` on `df` degrees of freedom at simultaneous level
 /// 1 − `alpha` over `m` comparisons (Bonferroni), and its two-sided p adjusted the same way.
-fn bonferroni_t(mean: f64, se: f64, df: f64, m: usize, alpha: f64) -> ([f64; 2], f64) {
+pub fn bonferroni_t(mean: f64, se: f64, df: f64, m: usize, alpha: f64) -> ([f64; 2], f64) {
     let Ok(t) = StudentsT::new(0.0, 1.0, df.max(1.0)) else {
         return ([f64::NAN; 2], f64::NAN);
     };

@@ -53,7 +53,19 @@ pub struct CaseOptions {
 /// A comparison's case folder: `<design>-<speed>` on bed seed 1, `<design>-<speed>-seed<n>`
 /// on another (`till`'s folder is the seed-1 name).
 pub fn case_dir(root: &Path, design: &str, speed_kmh: f64, seed: u64) -> PathBuf {
-    let dir = root.join(format!("{}-{}", design.to_lowercase(), speed_kmh));
+    // A folder name a shell and a spreadsheet take as it is: "CSS depth-250" → "css-depth-250".
+    let slug: String = design
+        .to_lowercase()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    let dir = root.join(format!("{slug}-{speed_kmh}"));
     if seed == 1 {
         dir
     } else {
