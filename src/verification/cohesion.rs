@@ -111,5 +111,63 @@ pub fn jkr_cases() -> Result<Vec<CaseResult>> {
         static_force(0.0, -1e-9).unwrap_or(0.0),
         0.0,
     ));
+    out.push(sphere_on_adhesive_floor()?);
     Ok(out)
+}
+
+/// A 4 mm soil grain on an adhesive floor (γ = 3 J/m² on the grain–wall pair, a soil–steel
+/// adhesion of the soil–soil size) settles, through the whole simulation's wall contact, at the
+/// overlap where the JKR force carries its weight: R* = R against a plane. The adhesion pulls
+/// it in well past the Hertz overlap of its weight (weight ≈ 7 mN against a pull-off of
+/// 3/2 π γ R ≈ 57 mN).
+fn sphere_on_adhesive_floor() -> Result<CaseResult> {
+    use crate::dem::material::{Material, MaterialSet, PairCoefficients, rayleigh_time_step};
+    use crate::dem::simulation::{SimConfig, Simulation};
+    use crate::dem::surface::PlaneWall;
+    let (r, gamma): (f64, f64) = (4e-3, 3.0);
+    let m = Material {
+        name: "soil".into(),
+        density: 2600.0,
+        shear_modulus: 1e8,
+        poisson_ratio: 0.3,
+    };
+    let set = MaterialSet::new(vec![m.clone()], "verification", |_, _| {
+        Ok(PairCoefficients {
+            restitution: 0.3,
+            static_friction: 0.5,
+            rolling_friction: 0.0,
+            surface_energy: gamma,
+        })
+    })?;
+    let g = 9.81;
+    let weight = m.density * 4.0 / 3.0 * PI * r.powi(3) * g;
+    let e_star = m.youngs_modulus() / (2.0 * (1.0 - m.poisson_ratio.powi(2)));
+    // The stable branch carrying the weight: F(a) rises through W once past its minimum; from
+    // the cut-off radius (F < 0) bisect up to a radius where F ≫ W.
+    let (mut lo, mut hi) = (jkr::cutoff_radius(e_star, r, gamma), r);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if jkr::force(mid, e_star, r, gamma) < weight {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let delta = jkr::overlap(0.5 * (lo + hi), e_star, r, gamma);
+    let dt = 0.2 * rayleigh_time_step(r, &m);
+    let mut config = SimConfig::new(dt, 1e-3, Vec3::repeat(-1.0), Vec3::repeat(1.0));
+    config.gravity = Vec3::new(0.0, 0.0, -g);
+    let mut sim = Simulation::new(config, set)?;
+    // Placed touching: the adhesion pulls it in and the contact's damping settles it.
+    sim.add_particle(Vec3::new(0.0, 0.0, r), r, 0, 0)?;
+    sim.add_wall(PlaneWall::new(Vec3::zeros(), Vec3::z(), 0));
+    while sim.time() < 0.05 {
+        sim.step()?;
+    }
+    Ok(CaseResult::new(
+        "JKR grain on an adhesive floor: settled overlap (m)",
+        delta,
+        r - sim.particles().position[0].z,
+        1e-3,
+    ))
 }

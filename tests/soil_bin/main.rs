@@ -133,7 +133,15 @@ fn a_pass_is_reused_only_for_the_same_inputs() {
         time_step_fraction: Some(0.1),
         ..tiny.clone()
     };
-    for (what, other) in [("rolling model", &dry), ("time step", &stepped)] {
+    let adhesive = PassSettings {
+        soil_steel_surface_energy: Some(3.0),
+        ..tiny.clone()
+    };
+    for (what, other) in [
+        ("rolling model", &dry),
+        ("time step", &stepped),
+        ("soil-steel surface energy", &adhesive),
+    ] {
         assert_ne!(
             base,
             key(bed, other, "plate", &mesh, 0.06, 5.0),

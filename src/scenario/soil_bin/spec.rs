@@ -99,6 +99,11 @@ pub struct PresetEntry {
     /// How the symmetry wall holds the grains (absent: frictionless).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub symmetry_wall: Option<SymmetryWall>,
+    /// Soil–steel surface energy of a tool pass, J/m², for every layer; absent: the soil
+    /// model's. It acts on every steel surface during the pass (the tool and the bin's walls);
+    /// the bed was prepared with the soil model's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pass_soil_steel_surface_energy_j_m2: Option<f64>,
     /// The bed is another preset's bed repeated in plan (a study-size bin without the hours of
     /// raining and pressing a bed that large); absent: the bed is prepared layer by layer.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -222,6 +227,8 @@ impl<'de> Deserialize<'de> for PresetEntry {
         let until_steady = take(&mut map, "until_steady")?;
         let symmetry_plane = take(&mut map, "symmetry_plane")?.unwrap_or(false);
         let symmetry_wall = take(&mut map, "symmetry_wall")?;
+        let pass_soil_steel_surface_energy_j_m2 =
+            take(&mut map, "pass_soil_steel_surface_energy_j_m2")?;
         let tiled_from = take(&mut map, "tiled_from")?;
         let preset =
             serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
@@ -234,6 +241,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
             until_steady,
             symmetry_plane,
             symmetry_wall,
+            pass_soil_steel_surface_energy_j_m2,
             tiled_from,
         })
     }
@@ -308,6 +316,8 @@ pub struct PassSettings {
     /// Half the bin against a symmetry wall of this kind on the plane of travel; absent: the
     /// whole bin.
     pub symmetry: Option<SymmetryWall>,
+    /// The pass's own soil–steel surface energy, J/m², every layer; absent: the bed's.
+    pub soil_steel_surface_energy: Option<f64>,
 }
 
 /// How a comparison uses the preset's beds.
@@ -374,6 +384,7 @@ impl BinSpec {
             until_steady,
             symmetry_plane,
             symmetry_wall,
+            pass_soil_steel_surface_energy_j_m2,
             tiled_from,
         } = entry;
         if let Some(seeds) = &bed_seeds {
@@ -400,6 +411,15 @@ impl BinSpec {
                 format!("is {f}; must lie in (0, 0.4] of the Rayleigh step"),
             ));
         }
+        if let Some(g) = pass_soil_steel_surface_energy_j_m2
+            && !(g.is_finite() && g >= 0.0)
+        {
+            return Err(Error::field(
+                path.display().to_string(),
+                format!("presets.{name}.pass_soil_steel_surface_energy_j_m2"),
+                format!("is {g}; give a surface energy of 0 J/m² or more"),
+            ));
+        }
         let mut bed = BedSpec {
             name: name.into(),
             soil_model_path: root.join(&preset.soil_model),
@@ -418,6 +438,7 @@ impl BinSpec {
                 rolling_model: pass_rolling_model,
                 until_steady,
                 symmetry: symmetry_plane.then(|| symmetry_wall.unwrap_or_default()),
+                soil_steel_surface_energy: pass_soil_steel_surface_energy_j_m2,
             },
             plan: ComparisonPlan { bed_seeds },
         })

@@ -61,6 +61,9 @@ pub fn pass_inputs(
             "wall": wall,
         });
     }
+    if let Some(g) = pass.soil_steel_surface_energy {
+        content["pass_soil_steel_surface_energy_j_m2"] = serde_json::json!(g);
+    }
     h.bytes(content.to_string().as_bytes());
     h.bytes(&bed.seed.to_le_bytes());
     hash_tool(&mut h, design_name, mesh, working_depth_m, speed_kmh);

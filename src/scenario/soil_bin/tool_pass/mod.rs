@@ -9,6 +9,7 @@ use super::steady_rule::{Steadiness, SteadyRule};
 use super::steady_window::{SteadyWindow, SteadyWindowOptions, steady_window, window_over};
 use super::symmetry;
 use crate::dem::checkpoint;
+use crate::dem::material::MaterialSet;
 use crate::dem::mesh::{TriMesh, Vec3};
 use crate::dem::simulation::Simulation;
 use crate::dem::surface::{Motion, MovingMesh};
@@ -392,6 +393,10 @@ fn start_or_resume(
     if let Some(m) = pass.rolling_model {
         sim.set_rolling_model(m);
     }
+    if let Some(gamma) = pass.soil_steel_surface_energy {
+        let steel = bed.model.steel_index();
+        sim.set_materials(with_steel_surface_energy(sim.materials(), steel, gamma)?)?;
+    }
     let state = PassState {
         case,
         sim,
@@ -401,6 +406,22 @@ fn start_or_resume(
         wall_before_s: 0.0,
     };
     Ok((state, Some(start)))
+}
+
+/// `materials` with surface energy `gamma` (J/m²) on every soil–steel pair; soil is every
+/// material below `steel`, and any material after it (a symmetry wall) keeps its own.
+fn with_steel_surface_energy(
+    materials: &MaterialSet,
+    steel: usize,
+    gamma: f64,
+) -> Result<MaterialSet> {
+    MaterialSet::new(materials.materials().to_vec(), "pass", |i, j| {
+        let mut c = *materials.coefficients(i, j);
+        if (i == steel && j < steel) || (j == steel && i < steel) {
+            c.surface_energy = gamma;
+        }
+        Ok(c)
+    })
 }
 
 /// Records force samples until the travel limit, or (with the preset's `until_steady`) until

@@ -227,3 +227,28 @@ fn a_pass_stops_until_steady_only_where_its_report_will_call_it_steady() {
     );
     assert_eq!(stops, 0);
 }
+
+#[test]
+fn a_pass_surface_energy_reaches_every_soil_steel_pair_and_nothing_else() {
+    use crate::soil::SoilModel;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let model = SoilModel::load(&root.join("calibration/table1.json")).unwrap();
+    let bed = model.material_set().unwrap();
+    let steel = model.steel_index();
+    let set = with_steel_surface_energy(&bed, steel, 2.5).unwrap();
+    for i in 0..set.len() {
+        for j in 0..set.len() {
+            let (got, was) = (set.coefficients(i, j), bed.coefficients(i, j));
+            if (i == steel) != (j == steel) {
+                assert_eq!(got.surface_energy, 2.5, "{i}-{j}");
+                assert_eq!(got.static_friction, was.static_friction);
+                assert_eq!(got.restitution, was.restitution);
+            } else {
+                assert_eq!(got, was, "{i}-{j}");
+            }
+        }
+        // The Rayleigh step's materials are untouched.
+        assert_eq!(set.material(i), bed.material(i));
+    }
+    assert_eq!(bed.coefficients(0, steel).surface_energy, 0.0);
+}
