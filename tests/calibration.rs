@@ -637,3 +637,65 @@ fn table1_printout_has_every_field() {
         }
     }
 }
+
+/// A measured profile whose virtual test cannot be read: every layer fails, each row says
+/// why, and the material file is still written with every layer marked "NOT calibrated".
+#[test]
+fn a_profile_whose_layers_fail_still_writes_a_marked_material_file() {
+    use subsoil::calibration::layers::MeasuredProfile;
+    use subsoil::calibration::study::{
+        CalibrationEvent, ProfileRow, VirtualTests, calibrate_profile,
+    };
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("subsoil-profile-fail-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut profile: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root.join("calibration/example_measured.json")).unwrap(),
+    )
+    .unwrap();
+    profile["soil_model"] = root
+        .join("calibration/table1.json")
+        .display()
+        .to_string()
+        .into();
+    profile["response"] = "cylinder_angle".into();
+    let path = dir.join("profile.json");
+    std::fs::write(&path, profile.to_string()).unwrap();
+    let (profile, model) = MeasuredProfile::load(&path).unwrap().unwrap();
+    let tests = VirtualTests {
+        funnel: root.join("calibration/funnel.json"),
+        cylinder: dir.join("no-such-cylinder.json"),
+        shear_box: root.join("calibration/shear_box.json"),
+        require_settled: true,
+    };
+    let mut failed = Vec::new();
+    let outcome = calibrate_profile(
+        &path,
+        &profile,
+        &model,
+        &tests,
+        &RunCache::disabled(),
+        &dir.join("out"),
+        |e: CalibrationEvent<'_>| {
+            if let CalibrationEvent::LayerFailed(layer, _) = e {
+                failed.push(layer.to_string());
+            }
+        },
+    )
+    .unwrap();
+    assert_eq!(failed, ["plough_layer", "plough_pan", "subsoil"]);
+    for row in &outcome.layers {
+        match row {
+            ProfileRow::Failed { error, .. } => {
+                assert!(error.contains("no-such-cylinder.json"), "{error}")
+            }
+            ProfileRow::Calibrated { .. } => panic!("{row:?}"),
+        }
+    }
+    let written = subsoil::soil::SoilModel::load(&outcome.soil).unwrap();
+    for l in &written.layers {
+        let p = l.provenance.as_deref().unwrap_or("");
+        assert!(p.starts_with("NOT calibrated"), "{}: {p}", l.name);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -10,4 +10,5 @@ pub mod pipeline;
 pub mod report;
 pub mod responses;
 pub mod spec;
+pub mod study;
 pub mod table1_check;

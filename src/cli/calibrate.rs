@@ -5,20 +5,17 @@ use anyhow::Context;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use subsoil::calibration::cache::RunCache;
-use subsoil::calibration::joint::{JointProgress, JointSpec, calibrate_layer, write_layer_report};
+use subsoil::calibration::joint::JointSpec;
 use subsoil::calibration::layers::MeasuredProfile;
-use subsoil::calibration::pipeline::AngleOfRepose;
-use subsoil::calibration::pipeline::{
-    CalibrationReport, Progress, Solution, Stage, Verification, calibrate,
-};
+use subsoil::calibration::pipeline::{CalibrationReport, Progress, Solution, Stage, Verification};
 use subsoil::calibration::report::write_report;
-use subsoil::calibration::responses::{FunnelAngle, ShearQuantity, ShearResponse};
+use subsoil::calibration::responses::FunnelAngle;
 use subsoil::calibration::spec::CalibrationSetup;
-use subsoil::calibration::spec::Response;
+use subsoil::calibration::study::{
+    CalibrationEvent, ProfileRow, VirtualTests, calibrate_joint, calibrate_profile, calibrate_setup,
+};
 use subsoil::response_surface::anova::{DroppedTerm, FitSummary};
-use subsoil::scenario::repose::HeapTestSpec;
-use subsoil::scenario::shear_box::ShearBoxSpec;
-use subsoil::soil::{SoilModel, SoilParameter};
+use subsoil::soil::SoilModel;
 
 /// The funnel settings of `calibrate` when `--funnel` is not given.
 pub const DEFAULT_FUNNEL: &str = "calibration/funnel.json";
@@ -63,11 +60,17 @@ impl ScenarioArgs {
 
     /// A heap test from a settings file.
     pub fn heap_test(&self, path: &Path) -> anyhow::Result<FunnelAngle> {
-        let spec = HeapTestSpec::load(path)?;
-        Ok(FunnelAngle {
+        Ok(self.tests().heap(path)?)
+    }
+
+    /// Where each virtual test's settings are.
+    pub fn tests(&self) -> VirtualTests {
+        VirtualTests {
+            funnel: self.funnel_path(),
+            cylinder: self.cylinder.clone(),
+            shear_box: self.shear_box.clone(),
             require_settled: !self.allow_unsettled,
-            ..FunnelAngle::new(spec)
-        })
+        }
     }
 
     /// The run cache with its executor, checked before anything runs or is submitted.
@@ -120,32 +123,21 @@ impl CalibrateArgs {
     }
 }
 
-/// The shear-box number a response names.
-fn shear_quantity(r: Response) -> ShearQuantity {
-    if r == Response::ShearCohesionKpa {
-        ShearQuantity::CohesionKpa
-    } else {
-        ShearQuantity::FrictionAngleDeg
+/// Watches a calibration study: a progress bar per layer, warnings and failures on stderr.
+fn watch(pb: &indicatif::ProgressBar) -> impl FnMut(CalibrationEvent<'_>) + Send + '_ {
+    move |e| match e {
+        CalibrationEvent::Progress(layer, p) => show_progress(pb, layer, p),
+        CalibrationEvent::Joint(layer, p) => {
+            pb.set_message(layer.to_string());
+            pb.set_length(p.total as u64);
+            pb.set_position(p.done as u64);
+        }
+        CalibrationEvent::LayerDone(_) => {}
+        CalibrationEvent::LayerFailed(layer, e) => {
+            pb.suspend(|| eprintln!("error: layer {layer} not calibrated: {e}"))
+        }
+        CalibrationEvent::Warning(layer, w) => pb.suspend(|| eprintln!("warning ({layer}): {w}")),
     }
-}
-
-/// Runs a calibration with a progress bar on stderr.
-pub fn run_with_progress(
-    setup: &CalibrationSetup,
-    scenario: &(impl AngleOfRepose + Sync),
-    cache: &RunCache,
-) -> anyhow::Result<CalibrationReport> {
-    let pb = super::progress_bar(1, "funnel tests");
-    let layer = setup.spec.layer.clone();
-    let report = calibrate(setup, scenario, cache, |p: Progress| {
-        show_progress(&pb, &layer, &p)
-    })
-    .with_context(|| format!("calibrating {} from {}", setup.spec.layer, setup.source))?;
-    pb.finish_and_clear();
-    for w in &report.warnings {
-        eprintln!("warning: {w}");
-    }
-    Ok(report)
 }
 
 /// A calibration's progress on a bar.
@@ -236,166 +228,60 @@ pub fn summary_json<'a>(r: &'a CalibrationReport, out: &'a Path) -> Summary<'a> 
     }
 }
 
-/// What `subsoil calibrate --json` prints for a profile or joint file: each layer's row
-/// ([`ProfileRow`] or [`JointRow`]) and the material file written.
-#[derive(serde::Serialize)]
-struct LayersDoc<'a, R> {
-    layers: &'a [R],
-    soil: &'a Path,
-}
-
-/// One layer of a measured profile in [`LayersDoc`]: its calibration, or why it failed.
-#[derive(serde::Serialize)]
-#[serde(untagged)]
-enum ProfileRow<'a> {
-    Calibrated {
-        layer: &'a str,
-        factor: SoilParameter,
-        value: f64,
-        interval_95: Option<[f64; 2]>,
-        in_range: bool,
-        measured_mean: f64,
-        verification_mean: f64,
-        report: PathBuf,
-    },
-    Failed {
-        layer: &'a str,
-        error: String,
-    },
-}
-
-/// One layer of a joint calibration in [`LayersDoc`].
-#[derive(serde::Serialize)]
-struct JointRow<'a> {
-    layer: &'a str,
-    factors: Vec<SoilParameter>,
-    values: Vec<f64>,
-    intervals_95: Vec<Option<[f64; 2]>>,
-    correlation: Option<f64>,
-    in_range: bool,
-    report: PathBuf,
-}
-
-/// Runs one calibration on the virtual test its response names.
-fn run_setup(
-    setup: &CalibrationSetup,
-    args: &ScenarioArgs,
-    cache: &RunCache,
-) -> anyhow::Result<CalibrationReport> {
-    match setup.spec.response {
-        Response::FunnelAngle => {
-            run_with_progress(setup, &args.heap_test(&args.funnel_path())?, cache)
-        }
-        Response::CylinderAngle => {
-            run_with_progress(setup, &args.heap_test(&args.cylinder)?, cache)
-        }
-        Response::ShearCohesionKpa | Response::ShearFrictionAngleDeg => {
-            let shear = ShearResponse {
-                spec: ShearBoxSpec::load(&args.shear_box)?,
-                quantity: shear_quantity(setup.spec.response),
-            };
-            run_with_progress(setup, &shear, cache)
-        }
-    }
-}
-
-/// A measured profile (every layer's repeats, one factor): each layer calibrated in turn, then
-/// one material file with all of them.
+/// A measured profile: each layer in turn, then one material file.
 fn run_profile(
     a: &CalibrateArgs,
     profile: &MeasuredProfile,
     model: &SoilModel,
 ) -> anyhow::Result<()> {
     let cache = a.scenario.cache()?;
-    let out = a.out_dir("profile");
-    let mut calibrated = model.clone();
-    if let Some(r) = profile.particle_radius_mm {
-        for l in &mut calibrated.layers {
-            l.particle_radius_mm = r;
-        }
-    }
-    let mut rows = Vec::new();
-    let mut failed = Vec::new();
-    for name in profile.layers.keys() {
-        let spec = profile.layer_spec(model, name, 1)?;
-        let setup = CalibrationSetup::new(spec, model.clone(), &a.file.display().to_string())?;
-        // A layer that cannot be calibrated does not stop the others; it keeps its starting
-        // value, marked, and the command fails at the end.
-        let report = match run_setup(&setup, &a.scenario, &cache) {
-            Ok(r) => r,
-            Err(e) => {
-                eprintln!("error: layer {name} not calibrated: {e:#}");
-                let layer = calibrated.layer_index(name)?;
-                calibrated.layers[layer].provenance = Some(format!(
-                    "NOT calibrated by `subsoil calibrate {}` ({} kept at the starting value): {e:#}",
-                    a.file.display(),
-                    profile.factor
-                ));
-                failed.push(name.clone());
-                rows.push(ProfileRow::Failed {
-                    layer: name,
-                    error: format!("{e:#}"),
-                });
-                continue;
-            }
-        };
-        let dir = out.join(name);
-        write_report(&report, &dir).with_context(|| format!("writing {}", dir.display()))?;
-        let value = report
-            .solution
-            .values
-            .get(profile.factor.as_str())
-            .copied()
-            .with_context(|| format!("layer {name}: the solution has no {}", profile.factor))?;
-        let layer = calibrated.layer_index(name)?;
-        calibrated.set_parameter(layer, profile.factor, value);
-        rows.push(ProfileRow::Calibrated {
-            layer: name,
-            factor: profile.factor,
-            value,
-            interval_95: report.solution.interval_95,
-            in_range: report.solution.in_range,
-            measured_mean: report.measured_angle_deg,
-            verification_mean: report.verification.mean_deg,
-            report: dir.join("report.md"),
-        });
-        if !a.json {
-            let iv = report
-                .solution
-                .interval_95
-                .map_or("–".into(), |[lo, hi]| format!("[{lo:.4}, {hi:.4}]"));
-            println!(
-                "{name}: {} = {value:.4} (95 % {iv}); measured {:.2}, verification {:.2} ± {:.2}",
-                profile.factor,
-                report.measured_angle_deg,
-                report.verification.mean_deg,
-                report.verification.std_deg
-            );
-        }
-    }
-    calibrated.description = format!(
-        "{} calibrated by subsoil from {} ({} of {} layer(s) from {})",
-        model.description,
-        a.file.display(),
-        profile.factor,
-        profile.layers.len(),
-        profile.response.as_str()
-    );
-    let soil_path = out.join("soil.json");
-    calibrated.save(&soil_path)?;
+    let pb = super::progress_bar(1, "funnel tests");
+    let outcome = calibrate_profile(
+        &a.file,
+        profile,
+        model,
+        &a.scenario.tests(),
+        &cache,
+        &a.out_dir("profile"),
+        watch(&pb),
+    )?;
+    pb.finish_and_clear();
+    let soil = &outcome.soil;
     if a.json {
-        let doc = LayersDoc {
-            layers: &rows,
-            soil: &soil_path,
-        };
-        println!("{}", serde_json::to_string_pretty(&doc)?);
+        println!("{}", serde_json::to_string_pretty(&outcome)?);
     } else {
+        for row in &outcome.layers {
+            if let ProfileRow::Calibrated {
+                layer,
+                factor,
+                value,
+                interval_95,
+                measured_mean,
+                verification_mean,
+                verification_std,
+                ..
+            } = row
+            {
+                let iv = interval_95.map_or("–".into(), |[lo, hi]| format!("[{lo:.4}, {hi:.4}]"));
+                println!(
+                    "{layer}: {factor} = {value:.4} (95 % {iv}); measured {measured_mean:.2}, verification {verification_mean:.2} ± {verification_std:.2}"
+                );
+            }
+        }
         println!(
             "calibrated material file: {} (use it with `subsoil compare --soil {}`)",
-            soil_path.display(),
-            soil_path.display()
+            soil.display(),
+            soil.display()
         );
     }
+    let failed: Vec<&str> = outcome
+        .layers
+        .iter()
+        .filter_map(|r| match r {
+            ProfileRow::Failed { layer, .. } => Some(layer.as_str()),
+            ProfileRow::Calibrated { .. } => None,
+        })
+        .collect();
     if !failed.is_empty() {
         anyhow::bail!(
             "{} of {} layers not calibrated ({}): they keep their starting values in {} (marked in \
@@ -403,114 +289,38 @@ fn run_profile(
             failed.len(),
             profile.layers.len(),
             failed.join(", "),
-            soil_path.display()
+            soil.display()
         );
     }
     Ok(())
 }
 
-/// A joint calibration (several factors from as many responses per layer): each layer in turn,
-/// then one material file with all of them.
+/// A joint calibration: each layer in turn, then one material file.
 fn run_joint(a: &CalibrateArgs, spec: &JointSpec, model: &SoilModel) -> anyhow::Result<()> {
     let cache = a.scenario.cache()?;
-    let out = a.out_dir("joint");
-    let heap = |path: &Path| a.scenario.heap_test(path);
-    let funnel = heap(&a.scenario.funnel_path())?;
-    let cylinder = heap(&a.scenario.cylinder).ok();
-    let shear_box = ShearBoxSpec::load(&a.scenario.shear_box).ok();
-    let scenario = |r: Response| -> subsoil::Result<Box<dyn AngleOfRepose + Sync>> {
-        let missing = |what: &str, path: &Path| subsoil::Error::Input {
-            file: path.display().to_string(),
-            message: format!(
-                "the {what} settings could not be read; response {}",
-                r.as_str()
-            ),
-        };
-        Ok(match r {
-            Response::FunnelAngle => Box::new(funnel.clone()),
-            Response::CylinderAngle => Box::new(
-                cylinder
-                    .clone()
-                    .ok_or_else(|| missing("cylinder", &a.scenario.cylinder))?,
-            ),
-            Response::ShearCohesionKpa | Response::ShearFrictionAngleDeg => {
-                Box::new(ShearResponse {
-                    spec: shear_box
-                        .clone()
-                        .ok_or_else(|| missing("shear box", &a.scenario.shear_box))?,
-                    quantity: shear_quantity(r),
-                })
-            }
-        })
-    };
-    let mut calibrated = model.clone();
-    let mut rows = Vec::new();
-    for name in spec.layers.keys() {
-        let pb = super::progress_bar(1, "virtual tests");
-        pb.set_message(name.clone());
-        let progress = |p: JointProgress| {
-            pb.set_length(p.total as u64);
-            pb.set_position(p.done as u64);
-        };
-        let r = calibrate_layer(spec, model, name, &scenario, &cache, progress)
-            .with_context(|| format!("joint calibration of layer {name}"))?;
-        pb.finish_and_clear();
-        let dir = out.join(name);
-        write_layer_report(&r, &dir).with_context(|| format!("writing {}", dir.display()))?;
-        let layer = calibrated.layer_index(name)?;
-        for (f, v) in r.factors.iter().zip(&r.values) {
-            calibrated.set_parameter(layer, *f, *v);
-        }
-        calibrated.layers[layer].provenance = Some(format!(
-            "calibrated by `subsoil calibrate {}` ({}): {}",
-            a.file.display(),
-            r.fits
-                .iter()
-                .map(|f| format!("{} {:.3}", f.response.as_str(), f.measured))
-                .collect::<Vec<_>>()
-                .join(", "),
-            dir.join("report.md").display()
-        ));
-        if !a.json {
-            for ((f, v), iv) in r.factors.iter().zip(&r.values).zip(&r.intervals_95) {
-                let iv = iv.map_or("–".into(), |[lo, hi]| format!("[{lo:.4}, {hi:.4}]"));
-                println!("{name}: {f} = {v:.4} (95 % {iv})");
-            }
-            for w in &r.warnings {
-                eprintln!("warning ({name}): {w}");
-            }
-        }
-        rows.push(JointRow {
-            layer: name,
-            factors: r.factors,
-            values: r.values,
-            intervals_95: r.intervals_95,
-            correlation: r.correlation,
-            in_range: r.in_range,
-            report: dir.join("report.md"),
-        });
-    }
-    calibrated.description = format!(
-        "{} — {} calibrated by subsoil from {}",
-        model.description,
-        spec.factors
-            .iter()
-            .map(|f| f.name.as_str())
-            .collect::<Vec<_>>()
-            .join(" and "),
-        a.file.display()
-    );
-    let soil_path = out.join("soil.json");
-    calibrated.save(&soil_path)?;
+    let pb = super::progress_bar(1, "virtual tests");
+    let outcome = calibrate_joint(
+        &a.file,
+        spec,
+        model,
+        &a.scenario.tests(),
+        &cache,
+        &a.out_dir("joint"),
+        watch(&pb),
+    )
+    .context("joint calibration")?;
+    pb.finish_and_clear();
     if a.json {
-        let doc = LayersDoc {
-            layers: &rows,
-            soil: &soil_path,
-        };
-        println!("{}", serde_json::to_string_pretty(&doc)?);
-    } else {
-        println!("calibrated material file: {}", soil_path.display());
+        println!("{}", serde_json::to_string_pretty(&outcome)?);
+        return Ok(());
     }
+    for r in &outcome.layers {
+        for ((f, v), iv) in r.factors.iter().zip(&r.values).zip(&r.intervals_95) {
+            let iv = iv.map_or("–".into(), |[lo, hi]| format!("[{lo:.4}, {hi:.4}]"));
+            println!("{}: {f} = {v:.4} (95 % {iv})", r.layer);
+        }
+    }
+    println!("calibrated material file: {}", outcome.soil.display());
     Ok(())
 }
 
@@ -527,7 +337,10 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("results/calibration").join(&setup.spec.layer));
-    let report = run_setup(&setup, &a.scenario, &cache)?;
+    let pb = super::progress_bar(1, "funnel tests");
+    let report = calibrate_setup(&setup, &a.scenario.tests(), &cache, watch(&pb))
+        .with_context(|| format!("calibrating {} from {}", setup.spec.layer, setup.source))?;
+    pb.finish_and_clear();
     write_report(&report, &out).with_context(|| format!("writing {}", out.display()))?;
     if a.json {
         println!(
