@@ -12,6 +12,7 @@ bin=${SUBSOIL_BIN:-target/release/subsoil}
 file=${1:-calibration/soil_bin.json}
 preset=${2:-standard}
 designs=$(ls designs/css.json designs/controls/css-*.json | paste -sd, -)
-"$bin" compare --bin "$file" --preset "$preset" --speeds-kmh 5 --designs "$designs" \
+# One bed (the plan's seed), not the preset's replicate beds: the levels are paired on it.
+"$bin" compare --bin "$file" --preset "$preset" --speeds-kmh 5 --designs "$designs" --seeds 1 \
   --out "results/validation/controls/$preset"
 "$bin" controls --plan designs/controls/plan.json --results "results/validation/controls/$preset"
