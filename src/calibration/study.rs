@@ -13,6 +13,7 @@ use crate::calibration::pipeline::{AngleOfRepose, CalibrationReport, Progress, c
 use crate::calibration::report::write_report;
 use crate::calibration::responses::{FunnelAngle, ShearQuantity, ShearResponse};
 use crate::calibration::spec::{CalibrationSetup, Response};
+use crate::calibration::table1_check::{LayerCheck, RoundTrip};
 use crate::error::{Error, Result};
 use crate::observe::Observer;
 use crate::scenario::repose::HeapTestSpec;
@@ -66,6 +67,8 @@ pub enum CalibrationEvent<'a> {
     Progress(&'a str, &'a Progress),
     /// A layer's joint calibration moved on.
     Joint(&'a str, &'a JointProgress),
+    /// A layer's calibration starts.
+    LayerStarted(&'a str),
     /// A layer is done (its report written).
     LayerDone(&'a str),
     /// A layer could not be calibrated; the others go on.
@@ -316,4 +319,45 @@ pub fn calibrate_joint(
     let soil = out.join("soil.json");
     calibrated.save(&soil)?;
     Ok(LayersOutcome { layers: rows, soil })
+}
+
+/// One layer's Table 1 round trip and its calibration report.
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckedLayer {
+    /// The round trip.
+    #[serde(flatten)]
+    pub check: LayerCheck,
+    /// The layer's calibration report.
+    pub report: PathBuf,
+}
+
+/// The Table 1 round trip (`table1 --check`, `docs/calibration.md`) of every layer of
+/// `model` on the heap test `funnel`: each layer's reports in `out/<layer>/`.
+pub fn table1_round_trip(
+    trip: &RoundTrip,
+    model: &SoilModel,
+    funnel: &FunnelAngle,
+    cache: &RunCache,
+    out: &Path,
+    mut observer: impl for<'s> Observer<CalibrationEvent<'s>> + Send,
+) -> Result<Vec<CheckedLayer>> {
+    trip.validate()?;
+    let mut layers = Vec::new();
+    for (layer, l) in model.layers.iter().enumerate() {
+        observer.observe(CalibrationEvent::LayerStarted(&l.name));
+        let check = trip.check_layer(model, layer, funnel, cache, |p: Progress| {
+            observer.observe(CalibrationEvent::Progress(&l.name, &p))
+        })?;
+        for w in check.warnings.iter().chain(&check.report.warnings) {
+            observer.observe(CalibrationEvent::Warning(&l.name, w));
+        }
+        let dir = out.join(&l.name);
+        write_report(&check.report, &dir)?;
+        observer.observe(CalibrationEvent::LayerDone(&l.name));
+        layers.push(CheckedLayer {
+            check,
+            report: dir.join("report.md"),
+        });
+    }
+    Ok(layers)
 }

@@ -124,7 +124,7 @@ impl CalibrateArgs {
 }
 
 /// Watches a calibration study: a progress bar per layer, warnings and failures on stderr.
-fn watch(pb: &indicatif::ProgressBar) -> impl FnMut(CalibrationEvent<'_>) + Send + '_ {
+pub fn watch(pb: &indicatif::ProgressBar) -> impl FnMut(CalibrationEvent<'_>) + Send + '_ {
     move |e| match e {
         CalibrationEvent::Progress(layer, p) => show_progress(pb, layer, p),
         CalibrationEvent::Joint(layer, p) => {
@@ -132,7 +132,7 @@ fn watch(pb: &indicatif::ProgressBar) -> impl FnMut(CalibrationEvent<'_>) + Send
             pb.set_length(p.total as u64);
             pb.set_position(p.done as u64);
         }
-        CalibrationEvent::LayerDone(_) => {}
+        CalibrationEvent::LayerStarted(_) | CalibrationEvent::LayerDone(_) => {}
         CalibrationEvent::LayerFailed(layer, e) => {
             pb.suspend(|| eprintln!("error: layer {layer} not calibrated: {e}"))
         }

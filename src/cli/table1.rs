@@ -2,15 +2,12 @@
 //! `--check`: run the funnel test on each layer and show that calibrating the surface energy from
 //! those angles gives Table 1's value back.
 
-use super::calibrate::{ScenarioArgs, show_progress};
+use super::calibrate::{ScenarioArgs, watch};
 use anyhow::Context;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use subsoil::calibration::pipeline::Progress;
-use subsoil::calibration::report::write_report;
-use subsoil::calibration::table1_check::{
-    LEVELS, LayerCheck, PARAMETER, RANGE, RoundTrip, TOLERANCE,
-};
+use subsoil::calibration::study::{CalibrationEvent, CheckedLayer, table1_round_trip};
+use subsoil::calibration::table1_check::{LEVELS, PARAMETER, RANGE, RoundTrip, TOLERANCE};
 use subsoil::soil::SoilModel;
 
 /// The check's funnel: calibration/funnel.json with a smaller heap (9 d), which stays clear of
@@ -163,15 +160,6 @@ struct TableDoc<'a> {
     layers: Vec<serde_json::Value>,
 }
 
-/// One layer's round trip as `table1 --check --json` writes it.
-#[derive(Serialize)]
-struct CheckRow<'a> {
-    #[serde(flatten)]
-    check: &'a LayerCheck,
-    /// The layer's calibration report.
-    report: PathBuf,
-}
-
 /// `table1 --check --json`.
 #[derive(Serialize)]
 struct CheckDoc<'a> {
@@ -179,7 +167,7 @@ struct CheckDoc<'a> {
     tolerance: f64,
     pass: bool,
     layers: Vec<serde_json::Value>,
-    check: Vec<CheckRow<'a>>,
+    check: &'a [CheckedLayer],
 }
 
 /// Every layer with all its fields and the steel's.
@@ -224,42 +212,37 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
         radius_mm: a.radius_mm,
         soil_model: a.material.clone(),
     };
-    trip.validate()?;
-    let (scenario, cache) = a.scenario.load(CHECK_FUNNEL)?;
-    let mut results = Vec::new();
-    for (layer, l) in model.layers.iter().enumerate() {
-        eprintln!(
-            "{}: {} funnel tests at Table 1, then the calibration",
-            l.name, a.seeds
-        );
-        let pb = super::progress_bar(1, "funnel tests");
-        let check = trip
-            .check_layer(&model, layer, &scenario, &cache, |p: Progress| {
-                show_progress(&pb, &l.name, &p)
-            })
-            .with_context(|| format!("round trip of {}", l.name))?;
-        pb.finish_and_clear();
-        for w in check.warnings.iter().chain(&check.report.warnings) {
-            eprintln!("warning: {w}");
-        }
-        let out = a.out.join(&l.name);
-        write_report(&check.report, &out).with_context(|| format!("writing {}", out.display()))?;
-        results.push((check, out.join("report.md")));
-    }
-    let all_pass = results.iter().all(|(c, _)| c.pass);
+    let (funnel, cache) = a.scenario.load(CHECK_FUNNEL)?;
+    let pb = super::progress_bar(1, "funnel tests");
+    let mut watch = watch(&pb);
+    let results = table1_round_trip(
+        &trip,
+        &model,
+        &funnel,
+        &cache,
+        &a.out,
+        |e: CalibrationEvent<'_>| {
+            if let CalibrationEvent::LayerStarted(layer) = e {
+                pb.suspend(|| {
+                    eprintln!(
+                        "{layer}: {} funnel tests at Table 1, then the calibration",
+                        a.seeds
+                    )
+                });
+            }
+            watch(e)
+        },
+    )
+    .context("the Table 1 round trip")?;
+    pb.finish_and_clear();
+    let all_pass = results.iter().all(|c| c.check.pass);
     if a.json {
         let doc = CheckDoc {
             source: &a.material,
             tolerance: TOLERANCE,
             pass: all_pass,
             layers: layers_json(&model)?,
-            check: results
-                .iter()
-                .map(|(check, report)| CheckRow {
-                    check,
-                    report: report.clone(),
-                })
-                .collect(),
+            check: &results,
         };
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
@@ -283,7 +266,7 @@ pub fn run(a: Table1Args) -> anyhow::Result<()> {
             "error",
             "verification err (°)"
         );
-        for (r, _) in &results {
+        for r in results.iter().map(|c| &c.check) {
             println!(
                 "{:<14} {:>10.2} {:>10.3} {:>10.3} {:>18} {:>8.1}% {:>22.2}  {}",
                 r.layer,

@@ -687,15 +687,20 @@ mod tests {
         for file in [
             "calibration/soil_bin.json",
             "calibration/soil_bin_sensitivity.json",
+            "calibration/soil_bin_convergence.json",
+            "calibration/soil_bin_validation.json",
         ] {
             let text = std::fs::read_to_string(root.join(file)).unwrap();
             let parsed: BinFile = serde_json::from_str(&text).unwrap();
-            assert!(parsed.presets.len() >= 3, "{file}");
+            assert!(parsed.presets.len() >= 2, "{file}");
             for name in parsed.presets.keys() {
                 let spec = BinSpec::load(&root.join(file), name)
                     .unwrap_or_else(|e| panic!("{file} preset {name}: {e}"));
                 assert_eq!(spec.name(), name);
                 assert!(spec.bed.soil_model_path.exists(), "{file} preset {name}");
+                if name.ends_with("-adhesive-steel") {
+                    assert!(spec.pass.soil_steel_surface_energy.is_some_and(|g| g > 0.0));
+                }
             }
         }
     }
