@@ -273,6 +273,10 @@ pub struct CalibrationReport {
 
 /// Runs the calibration described by `setup` on `scenario`. `observer` receives a [`Progress`]
 /// as each run of a batch finishes (one at a time, though the runs go in parallel).
+///
+/// The method in stages, each a function below: the design → its runs → the response surface
+/// and its ANOVA → the solution (steepest ascent's best step, or the inverse solve) → the
+/// verification runs at the solution → the report.
 pub fn calibrate(
     setup: &CalibrationSetup,
     scenario: &(impl AngleOfRepose + Sync),
@@ -281,7 +285,6 @@ pub fn calibrate(
 ) -> Result<CalibrationReport> {
     let spec = &setup.spec;
     let factors = spec.design_factors();
-    let k = factors.len();
     let names: Vec<String> = factors.iter().map(|f| f.name.clone()).collect();
     let target = setup.target_deg();
     let runner = Runner {
@@ -294,17 +297,90 @@ pub fn calibrate(
         cached: AtomicUsize::new(0),
         observer: Mutex::new(observer),
     };
-    let spr = spec.seeds_per_run as u64;
-    let seed_of = |run: usize, repeat: usize| {
-        if spec.common_random_numbers {
-            spec.seed + repeat as u64
-        } else {
-            spec.seed + run as u64 * spr + repeat as u64
+    let design = design(&runner, &factors)?;
+    let observations = run_design(&runner, &design)?;
+    let surface = fit_surface(&runner, &observations, &names, design.linear)?;
+    let (solution, steepest) = match &spec.design {
+        DesignSpec::SteepestAscent {
+            max_steps,
+            coded_step,
+        } => {
+            let (solution, sa) = solve_by_steepest_ascent(
+                &runner,
+                &factors,
+                &surface,
+                design.coded.len(),
+                *max_steps,
+                *coded_step,
+            )?;
+            (solution, Some(sa))
         }
+        _ => (solve_by_inverse(&runner, &factors, &surface)?, None),
     };
+    let verification = verify(&runner, &solution, target)?;
+    let calibrated = calibrated_model(&runner, &solution, &verification, observations.len())?;
+    Ok(CalibrationReport {
+        layer: spec.layer.clone(),
+        source: setup.source.clone(),
+        scenario: runner.scenario_key.clone(),
+        measured_angle_deg: target,
+        measured_placeholder: spec.measured.placeholder,
+        design: spec.design.name().into(),
+        factors,
+        fixed: spec.fixed.clone(),
+        particle_radius_mm: calibrated.layers[setup.layer].particle_radius_mm,
+        observations,
+        model_kind: if design.linear { "linear" } else { "quadratic" }.into(),
+        full_anova: surface.full_anova,
+        fit: surface.fit,
+        anova: surface.anova,
+        dropped: surface.dropped,
+        steepest_ascent: steepest,
+        solution,
+        verification,
+        calibrated,
+        runs_evaluated: runner.evaluated.load(Ordering::Relaxed),
+        runs_cached: runner.cached.load(Ordering::Relaxed),
+        warnings: runner
+            .warnings
+            .into_inner()
+            .unwrap_or_else(|p| p.into_inner()),
+    })
+}
 
-    // The design in coded units.
-    let (coded_runs, linear) = match &spec.design {
+/// A design of experiments in coded and real units, in its run order.
+struct Design {
+    /// Each run's coded point.
+    coded: Vec<Vec<f64>>,
+    /// Each run's real point.
+    real: Vec<Vec<f64>>,
+    /// A screening design (fitted by a linear model), else a response-surface design.
+    linear: bool,
+    /// The runs in the order they are made.
+    order: Vec<usize>,
+    /// Each run's place in that order (1-based).
+    position: Vec<usize>,
+}
+
+/// The seed of repeat `repeat` of run `run` (a design run, or a steepest-ascent step after
+/// the design's runs).
+fn seed_of(spec: &crate::calibration::spec::CalibrationSpec, run: usize, repeat: usize) -> u64 {
+    if spec.common_random_numbers {
+        spec.seed + repeat as u64
+    } else {
+        spec.seed + run as u64 * spec.seeds_per_run as u64 + repeat as u64
+    }
+}
+
+/// Stage 1: the design's points, refused as a whole before any run when one of them is not a
+/// valid soil model (e.g. a rotatable central composite's axial point below zero friction).
+fn design<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
+    runner: &Runner<'_, S, P>,
+    factors: &[Factor],
+) -> Result<Design> {
+    let spec = &runner.setup.spec;
+    let k = factors.len();
+    let (coded, linear) = match &spec.design {
         DesignSpec::PlackettBurman | DesignSpec::SteepestAscent { .. } => {
             (plackett_burman(k)?.factor_runs(), true)
         }
@@ -323,7 +399,7 @@ pub fn calibrate(
             false,
         ),
     };
-    let n_runs = coded_runs.len();
+    let n_runs = coded.len();
     let order = if spec.randomise_order {
         randomised_order(n_runs, spec.seed)
     } else {
@@ -333,34 +409,47 @@ pub fn calibrate(
     for (pos, run) in order.iter().enumerate() {
         position[*run] = pos + 1;
     }
-    let real_runs: Vec<Vec<f64>> = coded_runs
+    let real: Vec<Vec<f64>> = coded
         .iter()
-        .map(|c| run_to_real(&factors, c))
+        .map(|c| run_to_real(factors, c))
         .collect::<Result<_>>()?;
-    // Refuse the whole design before any run when a point is unphysical (e.g. a rotatable
-    // central composite's axial point below zero friction).
-    for (i, real) in real_runs.iter().enumerate() {
-        runner.model_at(real).map_err(|e| Error::Input {
-            file: setup.source.clone(),
+    for (i, point) in real.iter().enumerate() {
+        runner.model_at(point).map_err(|e| Error::Input {
+            file: runner.setup.source.clone(),
             message: format!(
                 "design run {} at coded {:?} = {:?} is not a valid soil model ({e}); narrow the \
                  factor ranges or use a face-centred design",
                 i + 1,
-                coded_runs[i],
-                real
+                coded[i],
+                point
             ),
         })?;
     }
+    Ok(Design {
+        coded,
+        real,
+        linear,
+        order,
+        position,
+    })
+}
 
-    let mut jobs = Vec::with_capacity(n_runs * spec.seeds_per_run);
-    for &run in &order {
+/// Stage 2: every run of the design, `seeds_per_run` repeats each, in run order; a run that
+/// fails is kept with its error (and a warning) and left out of the fit.
+fn run_design<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
+    runner: &Runner<'_, S, P>,
+    design: &Design,
+) -> Result<Vec<Observation>> {
+    let spec = &runner.setup.spec;
+    let mut jobs = Vec::with_capacity(design.coded.len() * spec.seeds_per_run);
+    for &run in &design.order {
         for repeat in 0..spec.seeds_per_run {
-            jobs.push((run, repeat, seed_of(run, repeat)));
+            jobs.push((run, repeat, seed_of(spec, run, repeat)));
         }
     }
     let batch: Vec<(Vec<f64>, u64)> = jobs
         .iter()
-        .map(|(run, _, seed)| (real_runs[*run].clone(), *seed))
+        .map(|(run, _, seed)| (design.real[*run].clone(), *seed))
         .collect();
     let outcomes = runner.run_batch(&batch, Stage::Design)?;
     let mut observations: Vec<Observation> = jobs
@@ -373,11 +462,11 @@ pub fn calibrate(
             };
             Observation {
                 run: run + 1,
-                order: position[*run],
+                order: design.position[*run],
                 repeat: *repeat,
                 seed: *seed,
-                coded: coded_runs[*run].clone(),
-                real: real_runs[*run].clone(),
+                coded: design.coded[*run].clone(),
+                real: design.real[*run].clone(),
                 angle_deg,
                 cached,
                 error,
@@ -393,12 +482,31 @@ pub fn calibrate(
             o.error.as_deref().unwrap_or("")
         ));
     }
+    Ok(observations)
+}
 
-    // Response surface and ANOVA.
+/// The response surface and its ANOVA: the full model, and the model used (the full one, or
+/// with insignificant terms dropped).
+struct Surface {
+    full_anova: Anova,
+    fit: Fit,
+    anova: Anova,
+    dropped: Vec<DroppedTerm>,
+}
+
+/// Stage 3: the polynomial through the runs that succeeded (linear for a screening design,
+/// quadratic otherwise) and its ANOVA, insignificant terms dropped where the file asks.
+fn fit_surface<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
+    runner: &Runner<'_, S, P>,
+    observations: &[Observation],
+    names: &[String],
+    linear: bool,
+) -> Result<Surface> {
     let (x, y): (Vec<Vec<f64>>, Vec<f64>) = observations
         .iter()
         .filter_map(|o| o.angle_deg.map(|a| (o.coded.clone(), a)))
         .unzip();
+    let k = names.len();
     let terms = if linear {
         linear_terms(k)
     } else {
@@ -406,137 +514,169 @@ pub fn calibrate(
     };
     let full = fit(&terms, &x, &y)
         .map_err(|e| Error::Input {
-            file: setup.source.clone(),
+            file: runner.setup.source.clone(),
             message: format!("the {} runs that succeeded cannot be fitted: {e}", y.len()),
         })?
-        .with_factor_names(names.clone())?;
+        .with_factor_names(names.to_vec())?;
     let full_anova = anova(&full)?;
-    let (final_fit, final_anova, dropped) = match spec.drop_insignificant_alpha {
+    let (fit, anova, dropped) = match runner.setup.spec.drop_insignificant_alpha {
         Some(alpha) => match drop_insignificant(&full, alpha) {
             Ok(r) => (r.fit, r.anova, r.dropped),
             Err(e) => {
                 runner.warn(format!(
                     "insignificant terms were not dropped: {e}; the full model is used"
                 ));
-                (full.clone(), full_anova.clone(), Vec::new())
+                (full, full_anova.clone(), Vec::new())
             }
         },
-        None => (full.clone(), full_anova.clone(), Vec::new()),
+        None => (full, full_anova.clone(), Vec::new()),
     };
+    Ok(Surface {
+        full_anova,
+        fit,
+        anova,
+        dropped,
+    })
+}
 
-    // Solution: steepest ascent's best step, or the inverse solve of the model.
-    let (solution, steepest) = if let DesignSpec::SteepestAscent {
+/// Stage 4, a steepest-ascent design: the path's best step is the solution.
+fn solve_by_steepest_ascent<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
+    runner: &Runner<'_, S, P>,
+    factors: &[Factor],
+    surface: &Surface,
+    design_runs: usize,
+    max_steps: usize,
+    coded_step: f64,
+) -> Result<(Solution, SteepestAscent)> {
+    let spec = &runner.setup.spec;
+    let target = runner.setup.target_deg();
+    let names: Vec<String> = factors.iter().map(|f| f.name.clone()).collect();
+    let sa = steepest_ascent(
+        runner,
+        factors,
+        &surface.fit,
+        &surface.anova,
+        target,
         max_steps,
         coded_step,
-    } = &spec.design
-    {
-        let sa = steepest_ascent(
-            &runner,
-            &factors,
-            &final_fit,
-            &final_anova,
-            target,
-            *max_steps,
-            *coded_step,
-            |step, repeat| seed_of(n_runs + step, repeat),
-        )?;
-        let best = &sa.steps[sa.best_step];
-        let solution = Solution {
-            values: named(&names, &best.real),
-            real: best.real.clone(),
-            coded: best.coded.clone(),
-            predicted_deg: best.mean_deg,
-            in_range: sa.bracketed,
-            reference: "best steepest-ascent step".into(),
-            coded_distance: None,
-            attainable_deg: None,
-            method: format!(
-                "steepest {} along the screening main effects; step {} of {} has the mean angle \
-                 nearest the measured one",
-                sa.direction,
-                best.step,
-                sa.steps.len() - 1
-            ),
-            interval_95: None,
-        };
-        if !sa.bracketed {
-            runner.warn(format!(
-                "the steepest-{} path did not reach the measured angle {target:.2}° in {} steps; \
-                 the best step is reported (more steps or a larger coded_step)",
-                sa.direction,
-                sa.steps.len() - 1
-            ));
-        }
-        (solution, Some(sa))
-    } else {
-        let bounds = Bounds::coded(k)?;
-        let prior = match &spec.prior {
-            Some(p) => {
-                let real = spec
-                    .factors
-                    .iter()
-                    .map(|f| {
-                        p.get(&f.name).copied().ok_or_else(|| {
-                            Error::field(&setup.source, format!("prior.{}", f.name), "is missing")
-                        })
-                    })
-                    .collect::<Result<Vec<f64>>>()?;
-                Some(run_to_coded(&factors, &real)?)
-            }
-            None => None,
-        };
-        let solution = match solve_inverse(&final_fit, &bounds, target, prior.as_deref())? {
-            InverseOutcome::Solved(s) => {
-                let real = run_to_real(&factors, &s.x)?;
-                Solution {
-                    values: named(&names, &real),
-                    real,
-                    coded: s.x,
-                    predicted_deg: s.predicted,
-                    in_range: true,
-                    reference: match s.reference_kind {
-                        Reference::DesignCentre => "design centre".into(),
-                        Reference::Prior => "prior".into(),
-                    },
-                    coded_distance: Some(s.coded_distance),
-                    attainable_deg: Some(s.attainable),
-                    method: s.method,
-                    interval_95: None,
-                }
-            }
-            InverseOutcome::NoSolutionInRange(n) => {
-                runner.warn(format!(
-                    "{n}; the closest point is verified and written instead"
-                ));
-                let real = run_to_real(&factors, &n.closest_x)?;
-                Solution {
-                    values: named(&names, &real),
-                    real,
-                    coded: n.closest_x,
-                    predicted_deg: n.closest_predicted,
-                    in_range: false,
-                    reference: "closest prediction (no solution in range)".into(),
-                    coded_distance: None,
-                    attainable_deg: Some(n.attainable),
-                    method: "point of the factor box whose prediction is closest".into(),
-                    interval_95: None,
-                }
-            }
-        };
-        let mut solution = solution;
-        if k == 1 && solution.in_range {
-            solution.interval_95 =
-                one_factor_interval(&final_fit, solution.coded[0], &spec.measured.repeats_deg)
-                    .and_then(|[lo, hi]| {
-                        let lo = run_to_real(&factors, &[lo]).ok()?[0];
-                        let hi = run_to_real(&factors, &[hi]).ok()?[0];
-                        Some([lo.min(hi), lo.max(hi)])
-                    });
-        }
-        (solution, None)
+        |step, repeat| seed_of(spec, design_runs + step, repeat),
+    )?;
+    let best = &sa.steps[sa.best_step];
+    let solution = Solution {
+        values: named(&names, &best.real),
+        real: best.real.clone(),
+        coded: best.coded.clone(),
+        predicted_deg: best.mean_deg,
+        in_range: sa.bracketed,
+        reference: "best steepest-ascent step".into(),
+        coded_distance: None,
+        attainable_deg: None,
+        method: format!(
+            "steepest {} along the screening main effects; step {} of {} has the mean angle \
+             nearest the measured one",
+            sa.direction,
+            best.step,
+            sa.steps.len() - 1
+        ),
+        interval_95: None,
     };
+    if !sa.bracketed {
+        runner.warn(format!(
+            "the steepest-{} path did not reach the measured angle {target:.2}° in {} steps; \
+             the best step is reported (more steps or a larger coded_step)",
+            sa.direction,
+            sa.steps.len() - 1
+        ));
+    }
+    Ok((solution, sa))
+}
 
-    // Verification at the solution.
+/// Stage 4, a response-surface design: the inverse solve of the fitted model in the factor
+/// box (nearest the design centre or the prior), with a 95 % interval for one factor; where no
+/// point of the box predicts the measured angle, the closest one (and a warning).
+fn solve_by_inverse<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
+    runner: &Runner<'_, S, P>,
+    factors: &[Factor],
+    surface: &Surface,
+) -> Result<Solution> {
+    let setup = runner.setup;
+    let spec = &setup.spec;
+    let target = setup.target_deg();
+    let names: Vec<String> = factors.iter().map(|f| f.name.clone()).collect();
+    let bounds = Bounds::coded(factors.len())?;
+    let prior = match &spec.prior {
+        Some(p) => {
+            let real = spec
+                .factors
+                .iter()
+                .map(|f| {
+                    p.get(&f.name).copied().ok_or_else(|| {
+                        Error::field(&setup.source, format!("prior.{}", f.name), "is missing")
+                    })
+                })
+                .collect::<Result<Vec<f64>>>()?;
+            Some(run_to_coded(factors, &real)?)
+        }
+        None => None,
+    };
+    let mut solution = match solve_inverse(&surface.fit, &bounds, target, prior.as_deref())? {
+        InverseOutcome::Solved(s) => {
+            let real = run_to_real(factors, &s.x)?;
+            Solution {
+                values: named(&names, &real),
+                real,
+                coded: s.x,
+                predicted_deg: s.predicted,
+                in_range: true,
+                reference: match s.reference_kind {
+                    Reference::DesignCentre => "design centre".into(),
+                    Reference::Prior => "prior".into(),
+                },
+                coded_distance: Some(s.coded_distance),
+                attainable_deg: Some(s.attainable),
+                method: s.method,
+                interval_95: None,
+            }
+        }
+        InverseOutcome::NoSolutionInRange(n) => {
+            runner.warn(format!(
+                "{n}; the closest point is verified and written instead"
+            ));
+            let real = run_to_real(factors, &n.closest_x)?;
+            Solution {
+                values: named(&names, &real),
+                real,
+                coded: n.closest_x,
+                predicted_deg: n.closest_predicted,
+                in_range: false,
+                reference: "closest prediction (no solution in range)".into(),
+                coded_distance: None,
+                attainable_deg: Some(n.attainable),
+                method: "point of the factor box whose prediction is closest".into(),
+                interval_95: None,
+            }
+        }
+    };
+    if factors.len() == 1 && solution.in_range {
+        solution.interval_95 =
+            one_factor_interval(&surface.fit, solution.coded[0], &spec.measured.repeats_deg)
+                .and_then(|[lo, hi]| {
+                    let lo = run_to_real(factors, &[lo]).ok()?[0];
+                    let hi = run_to_real(factors, &[hi]).ok()?[0];
+                    Some([lo.min(hi), lo.max(hi)])
+                });
+    }
+    Ok(solution)
+}
+
+/// Stage 5: `verification_seeds` fresh runs at the solution; an error only when every one
+/// fails.
+fn verify<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
+    runner: &Runner<'_, S, P>,
+    solution: &Solution,
+    target: f64,
+) -> Result<Verification> {
+    let spec = &runner.setup.spec;
     let seeds: Vec<u64> = (0..spec.verification_seeds as u64)
         .map(|i| {
             if spec.common_random_numbers {
@@ -559,29 +699,39 @@ pub fn calibrate(
     }
     if angles.is_empty() {
         return Err(Error::Input {
-            file: setup.source.clone(),
+            file: runner.setup.source.clone(),
             message: "every verification run at the solution failed (see the warnings)".into(),
         });
     }
     let (mean, std) = mean_std(&angles);
-    let verification = Verification {
+    Ok(Verification {
         seeds,
         angles_deg: angles,
         mean_deg: mean,
         std_deg: std,
         error_deg: mean - target,
         rel_error_percent: 100.0 * (mean - target).abs() / target,
-    };
+    })
+}
 
+/// Stage 6: the soil model at the solution, its layer's provenance saying how it was found.
+fn calibrated_model<S: AngleOfRepose + Sync, P: Observer<Progress> + Send>(
+    runner: &Runner<'_, S, P>,
+    solution: &Solution,
+    verification: &Verification,
+    runs: usize,
+) -> Result<SoilModel> {
+    let setup = runner.setup;
+    let spec = &setup.spec;
+    let target = setup.target_deg();
     let mut calibrated = runner.model_at(&solution.real)?;
     let radius_mm = calibrated.layers[setup.layer].particle_radius_mm;
     calibrated.layers[setup.layer].provenance = Some(format!(
-        "calibrated by subsoil from {} ({} design, {} funnel tests at {radius_mm} mm particles; \
+        "calibrated by subsoil from {} ({} design, {runs} funnel tests at {radius_mm} mm particles; \
          measured angle {target:.2}°{}; verification {:.2}° ± {:.2}° over {} seeds, error {:+.2}°); \
          calibrated: {}",
         setup.source,
         spec.design.name(),
-        observations.len(),
         if spec.measured.placeholder {
             " (PLACEHOLDER, not a measurement)"
         } else {
@@ -598,34 +748,7 @@ pub fn calibrate(
             .collect::<Vec<_>>()
             .join(", ")
     ));
-
-    Ok(CalibrationReport {
-        layer: spec.layer.clone(),
-        source: setup.source.clone(),
-        scenario: runner.scenario_key.clone(),
-        measured_angle_deg: target,
-        measured_placeholder: spec.measured.placeholder,
-        design: spec.design.name().into(),
-        factors,
-        fixed: spec.fixed.clone(),
-        particle_radius_mm: radius_mm,
-        observations,
-        model_kind: if linear { "linear" } else { "quadratic" }.into(),
-        full_anova,
-        fit: final_fit,
-        anova: final_anova,
-        dropped,
-        steepest_ascent: steepest,
-        solution,
-        verification,
-        calibrated,
-        runs_evaluated: runner.evaluated.load(Ordering::Relaxed),
-        runs_cached: runner.cached.load(Ordering::Relaxed),
-        warnings: runner
-            .warnings
-            .into_inner()
-            .unwrap_or_else(|p| p.into_inner()),
-    })
+    Ok(calibrated)
 }
 
 fn named(names: &[String], values: &[f64]) -> BTreeMap<String, f64> {
