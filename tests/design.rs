@@ -101,8 +101,19 @@ fn positive_controls_are_css_with_one_dimension_changed() {
         assert_clean(&build_mesh(&design).expect("mesh"), file);
         seen += 1;
     }
-    let files = std::fs::read_dir(design_path("controls")).unwrap().count();
+    // Every design file there is checked (plan.json is the plan, not a design).
+    let files = std::fs::read_dir(design_path("controls"))
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with("css-")
+        })
+        .count();
     assert_eq!(files, seen, "every control file is checked");
+    assert!(design_path("controls").join("plan.json").exists());
 }
 
 /// Blunt edge (bevel 0): shank volume = side area × thickness − grooves, tine = prism.
