@@ -174,9 +174,6 @@ fn the_state_hash_sees_a_single_bit() {
     v.y = v.y.next_up();
     c.set_velocity(7, v).unwrap();
     assert_ne!(a.state_hash(), c.state_hash(), "a velocity one ulp off");
-    let mut d = b.clone();
-    d.walls_mut()[0].force.z = d.walls()[0].force.z.next_down();
-    assert_ne!(a.state_hash(), d.state_hash(), "a wall force one ulp off");
 }
 
 #[test]

@@ -376,12 +376,18 @@ impl Simulation {
         &self.walls
     }
 
-    /// The plane walls, to move between steps (a piston, a shifted frame): the next step
-    /// sees them where they are (which particles may touch a wall is recomputed when one
-    /// moved). Add and remove them with [`Simulation::add_wall`] and
-    /// [`Simulation::remove_wall`].
-    pub fn walls_mut(&mut self) -> &mut [PlaneWall] {
-        &mut self.walls
+    /// Moves wall `i` (a piston, a shifted frame) to pass through `point` between steps: the
+    /// next step sees it there (which particles may touch a wall is recomputed when one
+    /// moved). Its normal, material and force record are the simulation's. Add and remove
+    /// walls with [`Simulation::add_wall`] and [`Simulation::remove_wall`].
+    pub fn move_wall(&mut self, i: usize, point: Vec3) -> Result<()> {
+        let n = self.walls.len();
+        let wall = self
+            .walls
+            .get_mut(i)
+            .ok_or_else(|| Error::field("wall", "point", format!("wall {i} of {n}")))?;
+        wall.point = point;
+        Ok(())
     }
 
     /// Removes wall `i`; the walls after it move down one index, and so do the particles'
@@ -812,6 +818,20 @@ mod tests {
         assert_eq!(a.state_hash(), b.state_hash());
         b.meshes[0].triangle_force[3].x += 1e-3;
         assert_ne!(a.state_hash(), b.state_hash());
+    }
+
+    #[test]
+    fn the_state_hash_sees_a_wall_force_and_a_wall_moves_only_by_index() {
+        let mut a = one_grain_and_a_plate();
+        a.add_wall(PlaneWall::new(Vec3::new(0.0, 0.0, -0.0025), Vec3::z(), 0));
+        a.run(2).unwrap();
+        let mut b = a.clone();
+        b.walls[0].force.z = b.walls[0].force.z.next_down();
+        assert_ne!(a.state_hash(), b.state_hash(), "a wall force one ulp off");
+        let e = a.move_wall(1, Vec3::zeros()).unwrap_err().to_string();
+        assert!(e.contains("wall 1 of 1"), "{e}");
+        a.move_wall(0, Vec3::new(0.0, 0.0, -0.003)).unwrap();
+        assert_eq!(a.walls()[0].point.z, -0.003);
     }
 
     #[test]

@@ -389,8 +389,9 @@ pub fn prepare_bed(
     let surface = median_column_top(&sim, 4.0 * r);
     let shift = Vec3::new(0.0, 0.0, -surface);
     sim.translate_particles(shift);
-    for wall in sim.walls_mut() {
-        wall.point += shift;
+    for i in 0..sim.walls().len() {
+        let point = sim.walls()[i].point + shift;
+        sim.move_wall(i, point)?;
     }
     let bed_depth = surface - floor_z;
     settle(&mut sim, 0.05, 0.05, &mut observer)?;
@@ -622,7 +623,8 @@ fn compact_layer(
     let mut touched: Option<f64> = None;
     loop {
         for _ in 0..check {
-            sim.walls_mut()[piston].point.z -= speed * dt;
+            let point = sim.walls()[piston].point - Vec3::new(0.0, 0.0, speed * dt);
+            sim.move_wall(piston, point)?;
             sim.step()?;
         }
         let z = sim.walls()[piston].point.z;

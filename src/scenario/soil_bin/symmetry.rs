@@ -166,10 +166,14 @@ pub fn half_bed(
     let moves = 100_u32;
     let steps = ((PUSH_S / dt / f64::from(moves)).ceil() as u64).max(1);
     for i in 1..=moves {
-        sim.walls_mut()[plane].point.y = -reach * (1.0 - f64::from(i) / f64::from(moves));
+        let mut point = sim.walls()[plane].point;
+        point.y = -reach * (1.0 - f64::from(i) / f64::from(moves));
+        sim.move_wall(plane, point)?;
         sim.run(steps)?;
     }
-    sim.walls_mut()[plane].point.y = 0.0;
+    let mut point = sim.walls()[plane].point;
+    point.y = 0.0;
+    sim.move_wall(plane, point)?;
     settle(&mut sim, SETTLE_S, SETTLE_S, observer)?;
     sim.set_clock(0.0, 0);
     Ok(sim)
