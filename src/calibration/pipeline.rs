@@ -271,6 +271,25 @@ pub struct CalibrationReport {
     pub warnings: Vec<String>,
 }
 
+/// A test chosen at run time (`calibration::study::VirtualTests::test`) is a test.
+impl AngleOfRepose for Box<dyn AngleOfRepose + Sync> {
+    fn angle_deg(
+        &self,
+        model: &SoilModel,
+        layer: usize,
+        seed: u64,
+        warn: &dyn Fn(String),
+    ) -> Result<f64> {
+        (**self).angle_deg(model, layer, seed, warn)
+    }
+    fn key(&self) -> String {
+        (**self).key()
+    }
+    fn case(&self) -> Option<crate::calibration::case::ScenarioCase> {
+        (**self).case()
+    }
+}
+
 /// Runs the calibration described by `setup` on `scenario`. `observer` receives a [`Progress`]
 /// as each run of a batch finishes (one at a time, though the runs go in parallel).
 ///

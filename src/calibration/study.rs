@@ -85,23 +85,10 @@ pub fn calibrate_setup(
     mut observer: impl for<'s> Observer<CalibrationEvent<'s>> + Send,
 ) -> Result<CalibrationReport> {
     let layer = setup.spec.layer.clone();
-    let mut progress = |p: Progress| observer.observe(CalibrationEvent::Progress(&layer, &p));
-    // `calibrate` takes its test by type: each response's own.
-    let report = match setup.spec.response {
-        Response::FunnelAngle => {
-            calibrate(setup, &tests.heap(&tests.funnel)?, cache, &mut progress)
-        }
-        Response::CylinderAngle => {
-            calibrate(setup, &tests.heap(&tests.cylinder)?, cache, &mut progress)
-        }
-        r @ (Response::ShearCohesionKpa | Response::ShearFrictionAngleDeg) => {
-            let shear = ShearResponse {
-                spec: ShearBoxSpec::load(&tests.shear_box)?,
-                quantity: shear_quantity(r),
-            };
-            calibrate(setup, &shear, cache, &mut progress)
-        }
-    }?;
+    let test = tests.test(setup.spec.response)?;
+    let report = calibrate(setup, &test, cache, |p: Progress| {
+        observer.observe(CalibrationEvent::Progress(&layer, &p))
+    })?;
     for w in &report.warnings {
         observer.observe(CalibrationEvent::Warning(&layer, w));
     }
