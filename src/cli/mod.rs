@@ -3,6 +3,7 @@
 
 mod bed;
 mod bench;
+mod blade;
 mod calibrate;
 mod controls;
 mod design;
@@ -63,6 +64,8 @@ enum Command {
     RunCase(run_case::RunCaseArgs),
     /// Analytic draft of a design from the soil's own c and φ (McKyes wedge, Godwin–Spoor crescents), by speed and component.
     DraftModel(draft_model::DraftModelArgs),
+    /// The 2-D blade check: DEM force per metre of flat blades against McKyes' plane-strain wedge.
+    BladeCheck(blade::BladeArgs),
 }
 
 /// Entry point of the binary.
@@ -84,6 +87,7 @@ pub fn main() -> anyhow::Result<()> {
         Command::Controls(a) => controls::run(a),
         Command::Design(c) => design::run(c),
         Command::DraftModel(a) => draft_model::run(a),
+        Command::BladeCheck(a) => blade::run(a),
         Command::Inspect(a) => inspect::run(a),
     }
 }

@@ -656,6 +656,65 @@ fn a_pass_on_a_symmetry_plane_reports_the_whole_tool_from_half_the_bin() {
 }
 
 #[test]
+fn a_slab_pass_holds_the_soil_between_two_shear_free_walls_for_a_blade_spanning_it() {
+    // The 2-D blade's slab (docs/validation.md#2-d-blade): the half bin cut at 100 mm.
+    let full_bed = bed();
+    let half = PassSettings {
+        symmetry: Some(SymmetryWall::Frictionless),
+        ..tiny_pass()
+    };
+    let slab = PassSettings {
+        slab_width: Some(0.1),
+        ..half.clone()
+    };
+    let blade = plate(0.24, 0.06);
+    assert_ne!(
+        pass_inputs(full_bed, &half, "plate", &blade, 0.06, 5.0),
+        pass_inputs(full_bed, &slab, "plate", &blade, 0.06, 5.0),
+        "a slab pass must not reuse the half bin's"
+    );
+    // A tool that does not reach the slab's far wall is refused before it runs.
+    match pass_on(full_bed, &slab, &plate(0.1, 0.06), &[], 0.06, 5.0) {
+        Err(e) => assert!(e.to_string().contains("reaches its far wall"), "{e}"),
+        Ok(_) => panic!("a tool narrower than the slab ran in it"),
+    }
+    let out = pass_on(full_bed, &slab, &blade, &[], 0.06, 5.0).unwrap();
+    // The grains of the half whose centres lie within 100 mm of the plane: about 100/180 of
+    // the half (tiny is 360 mm wide), less the cut's few.
+    let n = full_bed.sim.particles().len() as f64;
+    let ratio = out.result.particles as f64 / n;
+    assert!(
+        (0.22..0.29).contains(&ratio),
+        "the slab holds {ratio:.3} of the bed's particles"
+    );
+    // Whole-blade forces: side force zero, and a draft from a full slab of soil.
+    assert!(out.samples.iter().all(|s| s.force_n[1] == 0.0));
+    assert!(out.result.draft_n > 0.0, "draft {}", out.result.draft_n);
+}
+
+#[test]
+fn a_slab_needs_a_symmetry_plane_and_a_width_inside_the_half() {
+    let (dir, tiny) = tiling_folder("slab-presets");
+    let mut no_plane = tiny.clone();
+    no_plane["slab_width_mm"] = 100.0.into();
+    let mut too_wide = no_plane.clone();
+    too_wide["symmetry_plane"] = true.into();
+    too_wide["slab_width_mm"] = 200.0.into();
+    let mut good = too_wide.clone();
+    good["slab_width_mm"] = 100.0.into();
+    let bin = dir.join("calibration/bin.json");
+    let presets = serde_json::json!({ "description": "slab test",
+        "presets": { "no-plane": no_plane, "too-wide": too_wide, "good": good } });
+    std::fs::write(&bin, presets.to_string()).unwrap();
+    for name in ["no-plane", "too-wide"] {
+        let e = BinSpec::load(&bin, name).unwrap_err().to_string();
+        assert!(e.contains("slab_width_mm") && e.contains("(0, 180)"), "{e}");
+    }
+    let spec = BinSpec::load(&bin, "good").unwrap();
+    assert_eq!(spec.pass.slab_width, Some(0.1));
+}
+
+#[test]
 fn a_bed_tiled_with_its_copies_shifted_keeps_a_whole_copy_on_the_plane_of_travel() {
     let source = bed();
     let (dir, tiny) = tiling_folder("tiled-offset");

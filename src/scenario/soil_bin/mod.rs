@@ -2,6 +2,7 @@
 //! metrics.
 
 pub mod bed;
+pub mod blade;
 pub mod comparison;
 pub mod controls;
 pub mod cross_section;

@@ -99,6 +99,11 @@ pub struct PresetEntry {
     /// How the symmetry wall holds the grains (absent: frictionless).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub symmetry_wall: Option<SymmetryWall>,
+    /// On a symmetry plane, the half bed cut to a slab this wide (mm) beside the plane, with a
+    /// second wall like the symmetry wall on its far face: plane strain for a blade spanning
+    /// the slab (`docs/validation.md#2-d-blade`). Absent: the whole half.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slab_width_mm: Option<f64>,
     /// Soil–steel surface energy of a tool pass, J/m², for every layer; absent: the soil
     /// model's. It acts on every steel surface during the pass (the tool and the bin's walls);
     /// the bed was prepared with the soil model's.
@@ -227,6 +232,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
         let until_steady = take(&mut map, "until_steady")?;
         let symmetry_plane = take(&mut map, "symmetry_plane")?.unwrap_or(false);
         let symmetry_wall = take(&mut map, "symmetry_wall")?;
+        let slab_width_mm = take(&mut map, "slab_width_mm")?;
         let pass_soil_steel_surface_energy_j_m2 =
             take(&mut map, "pass_soil_steel_surface_energy_j_m2")?;
         let tiled_from = take(&mut map, "tiled_from")?;
@@ -241,6 +247,7 @@ impl<'de> Deserialize<'de> for PresetEntry {
             until_steady,
             symmetry_plane,
             symmetry_wall,
+            slab_width_mm,
             pass_soil_steel_surface_energy_j_m2,
             tiled_from,
         })
@@ -316,6 +323,9 @@ pub struct PassSettings {
     /// Half the bin against a symmetry wall of this kind on the plane of travel; absent: the
     /// whole bin.
     pub symmetry: Option<SymmetryWall>,
+    /// On a symmetry plane, the half cut to a slab this wide beside the plane, m, its far face
+    /// held by a second wall like the symmetry wall; absent: the whole half.
+    pub slab_width: Option<f64>,
     /// The pass's own soil–steel surface energy, J/m², every layer; absent: the bed's.
     pub soil_steel_surface_energy: Option<f64>,
 }
@@ -384,9 +394,22 @@ impl BinSpec {
             until_steady,
             symmetry_plane,
             symmetry_wall,
+            slab_width_mm,
             pass_soil_steel_surface_energy_j_m2,
             tiled_from,
         } = entry;
+        if let Some(s) = slab_width_mm {
+            let half = 0.5 * preset.width_mm;
+            if !(symmetry_plane && s.is_finite() && s > 0.0 && s < half) {
+                return Err(Error::field(
+                    path.display().to_string(),
+                    format!("presets.{name}.slab_width_mm"),
+                    format!(
+                        "is {s}; a slab is cut from the half bin beside a symmetry plane: set symmetry_plane to true and give a width in (0, {half}) mm"
+                    ),
+                ));
+            }
+        }
         if let Some(seeds) = &bed_seeds {
             let mut sorted = seeds.clone();
             sorted.sort_unstable();
@@ -438,6 +461,7 @@ impl BinSpec {
                 rolling_model: pass_rolling_model,
                 until_steady,
                 symmetry: symmetry_plane.then(|| symmetry_wall.unwrap_or_default()),
+                slab_width: slab_width_mm.map(|s| s * 1e-3),
                 soil_steel_surface_energy: pass_soil_steel_surface_energy_j_m2,
             },
             plan: ComparisonPlan { bed_seeds },

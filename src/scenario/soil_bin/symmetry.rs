@@ -116,9 +116,15 @@ const SETTLE_S: f64 = 0.05;
 /// across the plane are pressed into the gaps the removed half left, so the soil against the
 /// plane keeps about the bulk's density (a cut left in place, or moved off the plane, leaves a
 /// loose slot exactly where the tool's edge enters). Then settled for 0.05 s; clock zeroed.
+///
+/// With a `slab` width the half is cut again at y = slab: the grains beyond are removed and
+/// the +y side wall is replaced by a second wall of the symmetry wall's kind, pushed onto
+/// that face from outside in the same way (plane strain between two walls that carry no
+/// shear, for a blade spanning the slab).
 pub fn half_bed(
     bed: &Bed,
     wall: SymmetryWall,
+    slab: Option<f64>,
     observer: &mut dyn Observer<Event>,
 ) -> Result<Simulation> {
     let full = &bed.sim;
@@ -130,6 +136,7 @@ pub fn half_bed(
     config.domain_min.y = -2.0 * reach;
     let mut sim = Simulation::new(config, materials)?;
     let mut plane = None;
+    let mut far = None;
     for w in full.walls() {
         let mut w = w.clone();
         w.force = Vec3::zeros();
@@ -140,14 +147,28 @@ pub fn half_bed(
                 symmetry,
             );
             plane = Some(sim.walls().len());
+        } else if let Some(s) = slab
+            && w.normal.y < -0.5
+        {
+            w = PlaneWall::new(
+                Vec3::new(0.0, s + reach, 0.0),
+                Vec3::new(0.0, -1.0, 0.0),
+                symmetry,
+            );
+            far = Some(sim.walls().len());
         }
         sim.add_wall(w);
     }
-    let plane = plane.ok_or_else(|| Error::Input {
+    let missing = |side: &str| Error::Input {
         file: format!("bed {}", bed.spec.name),
-        message: "the bed has no side wall at −y to replace by the symmetry plane".into(),
-    })?;
-    for k in (0..p.len()).filter(|&k| p.position[k].y >= 0.0) {
+        message: format!("the bed has no side wall at {side} to replace by a symmetry wall"),
+    };
+    let plane = plane.ok_or_else(|| missing("−y"))?;
+    if slab.is_some() && far.is_none() {
+        return Err(missing("+y"));
+    }
+    let keep = |y: f64| y >= 0.0 && slab.is_none_or(|s| y <= s);
+    for k in (0..p.len()).filter(|&k| keep(p.position[k].y)) {
         sim.add_particle(
             p.position[k],
             p.radius[k],
@@ -165,15 +186,22 @@ pub fn half_bed(
     let dt = sim.config().time_step;
     let moves = 100_u32;
     let steps = ((PUSH_S / dt / f64::from(moves)).ceil() as u64).max(1);
-    for i in 1..=moves {
+    let place = |sim: &mut Simulation, gap: f64| -> Result<()> {
         let mut point = sim.walls()[plane].point;
-        point.y = -reach * (1.0 - f64::from(i) / f64::from(moves));
+        point.y = -gap;
         sim.move_wall(plane, point)?;
+        if let (Some(f), Some(s)) = (far, slab) {
+            let mut point = sim.walls()[f].point;
+            point.y = s + gap;
+            sim.move_wall(f, point)?;
+        }
+        Ok(())
+    };
+    for i in 1..=moves {
+        place(&mut sim, reach * (1.0 - f64::from(i) / f64::from(moves)))?;
         sim.run(steps)?;
     }
-    let mut point = sim.walls()[plane].point;
-    point.y = 0.0;
-    sim.move_wall(plane, point)?;
+    place(&mut sim, 0.0)?;
     settle(&mut sim, SETTLE_S, SETTLE_S, observer)?;
     sim.set_clock(0.0, 0);
     Ok(sim)

@@ -60,6 +60,10 @@ pub fn pass_inputs(
             "half_bed": "pressed onto the plane",
             "wall": wall,
         });
+        // Only when set, so that every half-bin pass keeps its key.
+        if let Some(s) = pass.slab_width {
+            content["symmetry_plane"]["slab_width_m"] = serde_json::json!(s);
+        }
     }
     if let Some(g) = pass.soil_steel_surface_energy {
         content["pass_soil_steel_surface_energy_j_m2"] = serde_json::json!(g);

@@ -100,7 +100,13 @@ struct Kinematics {
     times: PassTimes,
 }
 
-fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<Kinematics> {
+fn kinematics(
+    bed: &Bed,
+    mesh: &TriMesh,
+    depth: f64,
+    speed_kmh: f64,
+    slab: Option<f64>,
+) -> Result<Kinematics> {
     let p = &bed.spec.preset;
     if !(speed_kmh.is_finite() && speed_kmh > 0.0) {
         return Err(Error::field(
@@ -123,7 +129,21 @@ fn kinematics(bed: &Bed, mesh: &TriMesh, depth: f64, speed_kmh: f64) -> Result<K
     }
     let (lo, hi) = mesh.bounding_box();
     let width = hi.y - lo.y;
-    if width > bed.spec.width() - 4.0 * d {
+    // In a slab the tool spans it: a blade reaching both walls (plane strain).
+    if let Some(s) = slab {
+        if hi.y < s || lo.y > -s {
+            return Err(Error::Input {
+                file: "design".into(),
+                message: format!(
+                    "the tool spans y = {:.0} … {:.0} mm but the {} slab is {:.0} mm wide beside the plane of travel: a slab pass needs a tool that reaches its far wall (a 2-D blade), or a preset without slab_width_mm",
+                    lo.y * 1e3,
+                    hi.y * 1e3,
+                    bed.spec.name,
+                    s * 1e3
+                ),
+            });
+        }
+    } else if width > bed.spec.width() - 4.0 * d {
         return Err(Error::Input {
             file: "design".into(),
             message: format!(
@@ -216,7 +236,7 @@ pub fn run_tool_pass(
             ),
         });
     }
-    let k = kinematics(bed, mesh, working_depth_m, speed_kmh)?;
+    let k = kinematics(bed, mesh, working_depth_m, speed_kmh, pass.slab_width)?;
     let inputs = pass_inputs(bed, pass, design_name, mesh, working_depth_m, speed_kmh);
     let case = format!(
         "{design_name}|{speed_kmh}|{}|{}|{}|{inputs}",
@@ -332,7 +352,7 @@ impl Kinematics {
 /// ([`symmetry::half_bed`]).
 fn start_soil(bed: &Bed, pass: &PassSettings) -> Result<Simulation> {
     match pass.symmetry {
-        Some(wall) => symmetry::half_bed(bed, wall, &mut |_: Event| {}),
+        Some(wall) => symmetry::half_bed(bed, wall, pass.slab_width, &mut |_: Event| {}),
         None => Ok(bed.sim.clone()),
     }
 }
