@@ -239,7 +239,7 @@ pub fn assess(
 pub fn markdown(r: &BladeReport) -> String {
     let mut s = String::from(
         "| rake | depth | model draft (N/m) [95 %] | under the heap | model vertical (N/m) | β | DEM draft (N/m) | DEM vertical (N/m) | steady? | draft ratio DEM / model | vertical ratio | verdict |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|\n"
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for row in &r.rows {
         let p = &row.prediction;
