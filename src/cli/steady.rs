@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use subsoil::io::plot::{Series, line_chart};
 use subsoil::scenario::soil_bin::outputs::read_case;
 use subsoil::scenario::soil_bin::paired::paired_differences;
+use subsoil::scenario::soil_bin::steady_rule::SteadyRule;
 use subsoil::scenario::soil_bin::tool_pass::{ForceSample, PassEnd, TillResult, travel_of};
 
 #[derive(clap::Args, Debug)]
@@ -25,6 +26,11 @@ pub struct SteadyArgs {
     /// its batch-means SE and a 95 % interval, Bonferroni over the cases.
     #[arg(long, value_name = "CASE_DIR")]
     paired_with: Option<PathBuf>,
+    /// Judge each pass again on its records up to this travel (mm), from the start of its
+    /// stored window: what the pass would report with that travel limit (a far wall kept out
+    /// of the window). The table then shows the new verdict and the window's mean ± SE.
+    #[arg(long, value_name = "MM")]
+    to_travel_mm: Option<f64>,
 }
 
 /// One Markdown row of a judged pass.
@@ -62,10 +68,41 @@ fn row(name: &str, r: &TillResult) -> String {
     let ended = match r.ended_by {
         Some(PassEnd::Steady) => "steady",
         Some(PassEnd::TravelLimit) => "travel limit",
+        Some(PassEnd::Guard) => "stopped by a guard",
         None => "",
     };
     let _ = write!(line, " {ended} | {:.1} |", r.wall_s / 60.0);
     line
+}
+
+/// `r` judged again on its records from its stored window's start up to `to_mm` of travel.
+fn rejudged(r: TillResult, samples: &[ForceSample], to_mm: f64) -> anyhow::Result<TillResult> {
+    let Some(stored) = r.steadiness else {
+        anyhow::bail!(
+            "the summary holds no steady verdict to start from (a pass of an older format)"
+        );
+    };
+    if !(to_mm.is_finite() && to_mm > stored.from_travel_mm) {
+        anyhow::bail!(
+            "--to-travel-mm {to_mm} must lie beyond the window's start, {:.0} mm",
+            stored.from_travel_mm
+        );
+    }
+    let travel = travel_of(r.speed_kmh, samples);
+    let draft: Vec<f64> = samples.iter().map(|s| -s.force_n[0]).collect();
+    let s = SteadyRule::default().assess_between(
+        &travel,
+        &draft,
+        stored.from_travel_mm * 1e-3,
+        to_mm * 1e-3,
+    )?;
+    Ok(TillResult {
+        draft_n: s.mean_n,
+        draft_se_n: Some(s.se_n),
+        steadiness: Some(s),
+        ended_by: None,
+        ..r
+    })
 }
 
 /// One case of `subsoil steady --json`: its folder and summary.
@@ -88,6 +125,11 @@ pub fn run(a: SteadyArgs) -> anyhow::Result<()> {
             .map(|c| c.as_os_str().to_string_lossy().into_owned())
             .collect();
         let name = parts.into_iter().rev().collect::<Vec<_>>().join("/");
+        let r = match a.to_travel_mm {
+            Some(to) => rejudged(r, &samples, to)
+                .with_context(|| format!("judging {} up to {to} mm", dir.display()))?,
+            None => r,
+        };
         cases.push((name, dir.clone(), r, samples));
     }
     if let Some(path) = &a.plot {

@@ -195,6 +195,7 @@ fn print_result(r: &TillResult) {
     let ended = match r.ended_by {
         Some(PassEnd::Steady) => ", ended steady",
         Some(PassEnd::TravelLimit) => ", ran to the travel limit",
+        Some(PassEnd::Guard) => ", stopped early by a guard (see the warning)",
         None => "",
     };
     match &r.steadiness {

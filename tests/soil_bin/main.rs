@@ -15,7 +15,7 @@ use subsoil::scenario::soil_bin::outputs::{FinishedCase, finished_case, write_fo
 use subsoil::scenario::soil_bin::spec::{BinSpec, PassSettings};
 use subsoil::scenario::soil_bin::symmetry::SymmetryWall;
 use subsoil::scenario::soil_bin::tool_pass::{
-    PassEvent, PassIdentity, PassKey, TillOutcome, TillResult, pass_identity, pass_inputs,
+    PassEnd, PassEvent, PassIdentity, PassKey, TillOutcome, TillResult, pass_identity, pass_inputs,
     run_tool_pass,
 };
 
@@ -690,6 +690,25 @@ fn a_slab_pass_holds_the_soil_between_two_shear_free_walls_for_a_blade_spanning_
     // Whole-blade forces: side force zero, and a draft from a full slab of soil.
     assert!(out.samples.iter().all(|s| s.force_n[1] == 0.0));
     assert!(out.result.draft_n > 0.0, "draft {}", out.result.draft_n);
+}
+
+#[test]
+fn a_pass_jammed_against_the_far_wall_keeps_its_records_and_says_a_guard_ended_it() {
+    let mut jammed = bed().clone();
+    // The plate driven 60 mm into the far wall: the grains between are crushed until the
+    // overlap guard trips.
+    jammed.spec.preset.far_wall_margin_mm = -60.0;
+    let out = pass_on(&jammed, &tiny_pass(), &plate(0.1, 0.06), &[], 0.06, 5.0).unwrap();
+    assert_eq!(out.result.ended_by, Some(PassEnd::Guard));
+    assert!(
+        out.warnings.iter().any(|w| w.contains("ended early")),
+        "{:?}",
+        out.warnings
+    );
+    // The records up to the jam are kept: the tool travelled most of the bin.
+    let last = out.samples.last().unwrap();
+    assert!(last.tool_x_m > 0.25, "last record at x = {}", last.tool_x_m);
+    assert!(out.result.draft_n > 0.0);
 }
 
 #[test]

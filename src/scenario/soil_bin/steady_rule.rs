@@ -100,6 +100,24 @@ impl SteadyRule {
         self.search(travel_m, draft_n, false)
     }
 
+    /// Judges the records whose travel lies in `[from_m, to_m]`: what a pass would report had
+    /// its kinematic window started at `from_m` and its travel limit been `to_m` (a shorter bin,
+    /// or one whose far wall should not be reached).
+    pub fn assess_between(
+        &self,
+        travel_m: &[f64],
+        draft_n: &[f64],
+        from_m: f64,
+        to_m: f64,
+    ) -> Result<Steadiness> {
+        let keep: Vec<usize> = (0..travel_m.len().min(draft_n.len()))
+            .filter(|&k| travel_m[k] >= from_m - 1e-9 && travel_m[k] <= to_m + 1e-9)
+            .collect();
+        let x: Vec<f64> = keep.iter().map(|&k| travel_m[k]).collect();
+        let y: Vec<f64> = keep.iter().map(|&k| draft_n[k]).collect();
+        self.assess(&x, &y)
+    }
+
     /// Judges only the windows that end at the last record.
     pub fn assess_ending_at_last(&self, travel_m: &[f64], draft_n: &[f64]) -> Result<Steadiness> {
         self.search(travel_m, draft_n, true)

@@ -277,6 +277,7 @@ pub fn run_tool_pass(
         &mut |s| {
             s.wall_before_s = wall_before + started.elapsed().as_secs_f64();
         },
+        &mut warnings,
         &mut observer,
     )?;
     let wall_s = wall_before + started.elapsed().as_secs_f64();
@@ -458,6 +459,7 @@ fn advance(
     state: &mut PassState,
     resume: Option<&Path>,
     stamp: &mut dyn FnMut(&mut PassState),
+    warnings: &mut Vec<String>,
     observer: &mut impl for<'s> Observer<PassEvent<'s>>,
 ) -> Result<PassEnd> {
     let p = &bed.spec.preset;
@@ -473,7 +475,19 @@ fn advance(
     // from the records alone, the same for a resumed pass.
     let node = |s: &ForceSample| (k.times.travel(s) / rule.grid_m).floor();
     while state.samples.len() < total_samples {
-        let sample = record(pass, k, parts, state, tool_index, steps_per_sample)?;
+        let sample = match record(pass, k, parts, state, tool_index, steps_per_sample) {
+            Ok(s) => s,
+            // Grains jammed once the tool is in the soil (against the far wall, say): the
+            // records so far are the pass's, and the summary says what ended it. Before
+            // that there is nothing to keep.
+            Err(e @ Error::Simulation { .. })
+                if !state.samples.is_empty() && state.sim.time() > k.times.immersed_s =>
+            {
+                warnings.push(format!("the pass ended early: {e}"));
+                return Ok(PassEnd::Guard);
+            }
+            Err(e) => return Err(e),
+        };
         state.samples.push(sample);
         observer.observe(PassEvent::Sample {
             sim: &state.sim,

@@ -202,6 +202,10 @@ pub enum PassEnd {
     /// A window ending at the tool passed the steady rule with a small enough standard error
     /// (the preset's `until_steady`).
     Steady,
+    /// A guard of the simulation stopped it after the tool was in the soil (grains jammed
+    /// against the tool or a wall: the overlap or speed guard; the pass's warnings say which,
+    /// where and when); the records before it are the pass's.
+    Guard,
 }
 
 impl TillResult {
