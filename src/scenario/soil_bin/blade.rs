@@ -127,11 +127,18 @@ impl DemBlade {
     }
 }
 
+/// The model's vertical force is judged only where it is at least this fraction of its draft:
+/// near α + δ = 90° it passes through zero and neither its sign nor a factor means anything.
+pub const VERTICAL_JUDGED_FRACTION: f64 = 0.1;
+
 /// What the check says of one blade.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BladeVerdict {
-    /// Draft within ±25 % of the model and the vertical force of its sign within a factor 2.
+    /// The DEM pass is not steady: its ratio is reported, not judged.
+    NotSteady,
+    /// Draft within ±25 % of the model, and the vertical force of its sign within a factor 2
+    /// (or the model's vertical force too small to judge).
     Agrees,
     /// Draft within ±25 %, the vertical force not.
     DraftOnly,
@@ -152,6 +159,9 @@ pub struct BladeCheck {
     pub draft_ratio_se: f64,
     /// DEM vertical force over the model's nominal one.
     pub vertical_ratio: f64,
+    /// Whether the model's vertical force is large enough to judge
+    /// ([`VERTICAL_JUDGED_FRACTION`] of its draft).
+    pub vertical_judged: bool,
     /// The verdict on the goals (draft ±25 %, vertical of the same sign within a factor 2).
     pub verdict: BladeVerdict,
 }
@@ -165,13 +175,17 @@ pub fn check(prediction: BladePrediction, dem: DemBlade) -> BladeCheck {
         * (rel(dem.draft_se_n_per_m, dem.draft_n_per_m).powi(2)
             + rel(prediction.draft_n_per_m.sd, model).powi(2))
         .sqrt();
-    let v = dem.vertical_n_per_m / prediction.nominal.vertical_n();
+    let model_v = prediction.nominal.vertical_n();
+    let v = dem.vertical_n_per_m / model_v;
+    let vertical_judged = model_v.abs() >= VERTICAL_JUDGED_FRACTION * model.abs();
     let draft_ok = (r - 1.0).abs() <= DRAFT_TOLERANCE;
-    let vertical_ok = v > 0.0 && (1.0 / VERTICAL_FACTOR..=VERTICAL_FACTOR).contains(&v);
-    let verdict = match (draft_ok, vertical_ok) {
-        (true, true) => BladeVerdict::Agrees,
-        (true, false) => BladeVerdict::DraftOnly,
-        (false, _) => BladeVerdict::Disagrees,
+    let vertical_ok =
+        !vertical_judged || (v > 0.0 && (1.0 / VERTICAL_FACTOR..=VERTICAL_FACTOR).contains(&v));
+    let verdict = match (dem.steady, draft_ok, vertical_ok) {
+        (false, ..) => BladeVerdict::NotSteady,
+        (true, true, true) => BladeVerdict::Agrees,
+        (true, true, false) => BladeVerdict::DraftOnly,
+        (true, false, _) => BladeVerdict::Disagrees,
     };
     BladeCheck {
         prediction,
@@ -179,6 +193,7 @@ pub fn check(prediction: BladePrediction, dem: DemBlade) -> BladeCheck {
         draft_ratio: r,
         draft_ratio_se: r_se,
         vertical_ratio: v,
+        vertical_judged,
         verdict,
     }
 }
@@ -259,7 +274,7 @@ pub fn markdown(r: &BladeReport) -> String {
         );
         match &row.check {
             Some(c) => s.push_str(&format!(
-                "{head} {:.0} ± {:.0} | {:+.0} ± {:.0} | {} | {:.2} ± {:.2} | {:.2} | {} |\n",
+                "{head} {:.0} ± {:.0} | {:+.0} ± {:.0} | {} | {:.2} ± {:.2} | {} | {} |\n",
                 c.dem.draft_n_per_m,
                 c.dem.draft_se_n_per_m,
                 c.dem.vertical_n_per_m,
@@ -267,8 +282,13 @@ pub fn markdown(r: &BladeReport) -> String {
                 if c.dem.steady { "yes" } else { "**no**" },
                 c.draft_ratio,
                 c.draft_ratio_se,
-                c.vertical_ratio,
+                if c.vertical_judged {
+                    format!("{:.2}", c.vertical_ratio)
+                } else {
+                    "model ≈ 0".into()
+                },
                 match c.verdict {
+                    BladeVerdict::NotSteady => "not steady: no verdict",
                     BladeVerdict::Agrees => "agrees",
                     BladeVerdict::DraftOnly => "draft agrees, vertical not",
                     BladeVerdict::Disagrees => "**draft outside ±25 %**",
@@ -438,6 +458,15 @@ mod tests {
         assert_eq!(c.verdict, BladeVerdict::DraftOnly);
         let c = check(prediction(1000.0, 300.0, 50.0), dem(900.0, 60.0, 700.0));
         assert_eq!(c.verdict, BladeVerdict::DraftOnly);
+        // A model vertical force near zero is not judged; a pass not steady gets no verdict.
+        let c = check(prediction(1000.0, -20.0, 50.0), dem(900.0, 60.0, 400.0));
+        assert!(!c.vertical_judged);
+        assert_eq!(c.verdict, BladeVerdict::Agrees);
+        let mut unsteady = dem(1000.0, 60.0, 300.0);
+        unsteady.steady = false;
+        let c = check(prediction(1000.0, 300.0, 50.0), unsteady);
+        assert_eq!(c.verdict, BladeVerdict::NotSteady);
+        assert!((c.draft_ratio - 1.0).abs() < 1e-12);
     }
 
     #[test]
