@@ -6,6 +6,7 @@
 # Usage: scripts/convergence/run_4mm.sh [preset ...]   (default: all, cheapest first)
 set -uo pipefail
 cd "$(dirname "$0")/../.."
+. scripts/lib/keep_case.sh
 bin=${SUBSOIL_BIN:-target/release/subsoil}
 presets=("$@")
 [ ${#presets[@]} -gt 0 ] || presets=(standard-W800 standard-L1200 standard-L1200-W800)
@@ -17,10 +18,7 @@ for p in "${presets[@]}"; do
   echo "== $p ($(date -u +%H:%M:%S))"
   if "$bin" till --bin "$file" --preset "$p" --design designs/css.json --speed-kmh 5 \
       --seed 1 --out "$out" --no-vtk; then
-    mkdir -p results/convergence/$p
-    for f in summary.json forces.csv; do
-      cp "$out/$f" "results/convergence/$p/$f.tmp" && mv "results/convergence/$p/$f.tmp" "results/convergence/$p/$f"
-    done
+    keep_case "$out" "results/convergence/$p"
   else
     echo "!! $p failed"
   fi

@@ -7,6 +7,7 @@
 # Usage: scripts/validation/blade_2d.sh [case ...]   (cases: 90-200 90-100 60-200 60-100)
 set -uo pipefail
 cd "$(dirname "$0")/../.."
+. scripts/lib/keep_case.sh
 bin=${SUBSOIL_BIN:-target/release/subsoil}
 cases=("$@")
 [ ${#cases[@]} -gt 0 ] || cases=(90-200 60-200 90-100 60-100)
@@ -15,10 +16,7 @@ for c in "${cases[@]}"; do
   echo "== blade $c ($(date -u +%H:%M:%S))"
   if "$bin" till --bin calibration/soil_bin_validation.json --preset blade-slab \
       --design designs/blade/blade-$c.json --speed-kmh 5 --seed 1 --out "$out" --no-vtk; then
-    mkdir -p results/validation/blade/$c
-    for f in summary.json forces.csv; do
-      cp "$out/$f" "results/validation/blade/$c/$f.tmp" && mv "results/validation/blade/$c/$f.tmp" "results/validation/blade/$c/$f"
-    done
+    keep_case "$out" "results/validation/blade/$c"
   else
     echo "!! blade $c failed"
   fi
